@@ -1,0 +1,28 @@
+"""momentvs: image-moment-based visual servoing.
+
+The core (moments, interaction matrices, features) needs only numpy; heavy parts are extras.
+"""
+
+__version__ = "0.1.0"
+
+from .camera import CAMERA_PRESETS, Intrinsics, camera_preset  # noqa: E402
+from .errors import InputError  # noqa: E402
+from .features import EQUATIONS, FEATURE_NAMES, compute_features  # noqa: E402
+from .interaction import interaction_central, interaction_raw  # noqa: E402
+from .moments import Moments, mask_moments, point_moments, polygon_moments  # noqa: E402
+
+__all__ = [
+    "CAMERA_PRESETS",
+    "EQUATIONS",
+    "FEATURE_NAMES",
+    "InputError",
+    "Intrinsics",
+    "Moments",
+    "camera_preset",
+    "compute_features",
+    "interaction_central",
+    "interaction_raw",
+    "mask_moments",
+    "point_moments",
+    "polygon_moments",
+]

@@ -1,0 +1,433 @@
+"""Raw, central and normalized image moments (thesis eqs. 2.15-2.18, 2.36), batched and exact.
+
+Three sources, one result type (:class:`Moments`):
+
+* :func:`polygon_moments` -- a polygon in normalized image coordinates, exactly, by Green's
+  theorem (a fan of triangles from a local origin), either orientation;
+* :func:`mask_moments` -- a binary mask and camera intrinsics, in normalized coordinates
+  x = (u - cx)/fx, y = (v - cy)/fy with the pixel area 1/(fx fy);
+* :func:`point_moments` -- a discrete point set (eqs. 2.17-2.18).
+
+Moments are stored as arrays ``m[..., i, j] = m_ij`` of shape ``(..., order+1, order+1)`` with
+zeros where ``i + j > order``; a leading batch shape is carried through everywhere. Every path
+computes the moments about a local origin near the object and shifts them exactly, so central
+moments do not suffer the cancellation of ``mu = f(m)`` far from the origin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import comb, factorial
+
+import numpy as np
+
+from .camera import Intrinsics
+from .errors import InputError
+
+_CHUNK = 1024  # polygons per vectorized block: keeps the working set in cache
+
+
+@dataclass(frozen=True)
+class Moments:
+    """Raw moments ``m`` and central moments ``mu`` of a region or a point set.
+
+    ``m[..., i, j]`` is m_ij (eq. 2.15 or 2.17) and ``mu[..., i, j]`` is mu_ij (eq. 2.16 or 2.18),
+    both of shape ``(..., order+1, order+1)``, zero where ``i + j > order``. ``discrete`` is True
+    for point sets, whose interaction matrices differ from those of regions.
+    """
+
+    m: np.ndarray
+    mu: np.ndarray
+    order: int
+    discrete: bool = False
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return self.m.shape[:-2]
+
+    @property
+    def m00(self) -> np.ndarray:
+        """Area a = m00 (or the number of points for a point set)."""
+        return self.m[..., 0, 0]
+
+    @property
+    def xg(self) -> np.ndarray:
+        """Centroid x_g = m10 / m00."""
+        return self.m[..., 1, 0] / self.m[..., 0, 0]
+
+    @property
+    def yg(self) -> np.ndarray:
+        """Centroid y_g = m01 / m00."""
+        return self.m[..., 0, 1] / self.m[..., 0, 0]
+
+    @property
+    def nu(self) -> np.ndarray:
+        """Normalized central moments n_ij = mu_ij / m00 (eq. 2.36)."""
+        return self.mu / self.m[..., 0, 0, None, None]
+
+    def __getitem__(self, index) -> Moments:
+        """Select part of the batch, e.g. ``moments[3]`` or ``moments[mask]``."""
+        if not self.batch_shape:
+            raise IndexError("these moments have no batch axis to index")
+        return Moments(self.m[index], self.mu[index], self.order, self.discrete)
+
+    def __len__(self) -> int:
+        if not self.batch_shape:
+            raise TypeError("these moments have no batch axis")
+        return self.batch_shape[0]
+
+    def as_dict(self) -> dict[str, float]:
+        """Unbatched moments as ``{"m00": ..., "m10": ..., "mu20": ..., "n20": ...}``."""
+        if self.batch_shape:
+            raise InputError("as_dict() needs unbatched moments; index the batch first")
+        out = {}
+        for prefix, arr in (("m", self.m), ("mu", self.mu), ("n", self.nu)):
+            for total in range(self.order + 1):
+                for i in range(total, -1, -1):
+                    out[f"{prefix}{i}{total - i}"] = float(arr[i, total - i])
+        return out
+
+
+def order_mask(order: int) -> np.ndarray:
+    """Boolean (order+1, order+1) array, True where i + j <= order."""
+    idx = np.arange(order + 1)
+    return idx[:, None] + idx[None, :] <= order
+
+
+def _check_order(order) -> int:
+    if not isinstance(order, int | np.integer) or isinstance(order, bool) or order < 1:
+        raise InputError(f"order must be a positive integer, got {order!r}")
+    return int(order)
+
+
+def translate_moments(m: np.ndarray, tx, ty, order: int) -> np.ndarray:
+    """Moments of the same region moved by (tx, ty): m'_pq = sum C(p,k) C(q,l) tx^(p-k) ty^(q-l) m_kl.
+
+    Exact (binomial theorem); ``tx`` and ``ty`` broadcast against the batch shape of ``m``.
+    """
+    n = order + 1
+    tx = np.asarray(tx, dtype=float)[..., None, None]
+    ty = np.asarray(ty, dtype=float)[..., None, None]
+    p = np.arange(n)[:, None]
+    k = np.arange(n)[None, :]
+    binom = np.array([[comb(i, j) for j in range(n)] for i in range(n)], dtype=float)
+    expo = np.clip(p - k, 0, None)
+    lower = (k <= p).astype(float)
+    tmat_x = binom * lower * tx**expo
+    tmat_y = binom * lower * ty**expo
+    out = tmat_x @ m @ np.swapaxes(tmat_y, -1, -2)
+    return out * order_mask(order)
+
+
+def _from_local(m_local: np.ndarray, ox, oy, order: int, discrete: bool) -> Moments:
+    """Moments about a local origin (ox, oy) -> raw moments about 0 and central moments."""
+    m00 = m_local[..., 0, 0]
+    dx = m_local[..., 1, 0] / m00
+    dy = m_local[..., 0, 1] / m00
+    mu = translate_moments(m_local, -dx, -dy, order)
+    mu[..., 1, 0] = 0.0  # exactly zero by definition
+    mu[..., 0, 1] = 0.0
+    m = translate_moments(m_local, ox, oy, order)
+    return Moments(m=m, mu=mu, order=order, discrete=discrete)
+
+
+def moments_from_raw(m, order: int | None = None, discrete: bool = False) -> Moments:
+    """Wrap raw moments m[..., i, j] (e.g. read from a file) and derive their central moments."""
+    m = np.asarray(m, dtype=float)
+    if m.ndim < 2 or m.shape[-1] != m.shape[-2]:
+        raise InputError(f"raw moments must have shape (..., n, n), got {m.shape}")
+    order = _check_order(m.shape[-1] - 1 if order is None else order)
+    if m.shape[-1] < order + 1:
+        raise InputError(f"order {order} needs moments of shape (..., {order + 1}, {order + 1})")
+    m = m[..., : order + 1, : order + 1] * order_mask(order)
+    if not np.all(np.isfinite(m)):
+        raise InputError("raw moments contain NaN or inf")
+    if np.any(m[..., 0, 0] <= 0):
+        raise InputError("m00 must be positive (an empty region or point set has no moments)")
+    return _from_local(m, 0.0, 0.0, order, discrete)
+
+
+# ---------------------------------------------------------------------------------------------
+# Polygons (Green's theorem)
+
+
+def _as_padded_polygons(vertices) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
+    """Accept (..., V, 2) arrays or a sequence of (Vi, 2) arrays; pad by repeating the last vertex.
+
+    Returns padded vertices (N, V, 2), vertex counts (N,), and the batch shape.
+    """
+    if isinstance(vertices, np.ndarray) or (
+        isinstance(vertices, list | tuple)
+        and len(vertices) > 0
+        and not isinstance(vertices[0], np.ndarray | list | tuple)
+    ):
+        arr = np.asarray(vertices, dtype=float)
+    else:
+        try:
+            arr = np.asarray(vertices, dtype=float)
+        except ValueError:
+            arr = None  # ragged
+        if arr is not None and arr.dtype == object:
+            arr = None
+        if arr is None:
+            polys = []
+            for k, poly in enumerate(vertices):
+                try:
+                    p = np.asarray(poly, dtype=float)
+                except (TypeError, ValueError):
+                    raise InputError(f"polygon {k}: vertices must be numbers") from None
+                if p.ndim != 2 or p.shape[1] != 2:
+                    raise InputError(f"polygon {k}: vertices must have shape (V, 2), got {p.shape}")
+                polys.append(p)
+            if not polys:
+                raise InputError("no polygons given")
+            vmax = max(len(p) for p in polys)
+            counts = np.array([len(p) for p in polys])
+            padded = np.empty((len(polys), max(vmax, 1), 2))
+            for k, p in enumerate(polys):
+                if len(p) == 0:
+                    padded[k] = 0.0
+                    continue
+                padded[k, : len(p)] = p
+                padded[k, len(p) :] = p[-1]
+            return padded, counts, (len(polys),)
+    if arr.dtype == object or arr.ndim < 2 or arr.shape[-1] != 2:
+        raise InputError(f"polygon vertices must have shape (..., V, 2), got {np.shape(arr)}")
+    batch = arr.shape[:-2]
+    flat = arr.reshape(-1, arr.shape[-2], 2)
+    return flat, np.full(flat.shape[0], flat.shape[1]), batch
+
+
+def _segments_cross(p1, p2, q1, q2) -> np.ndarray:
+    """True where closed segments p1p2 and q1q2 share a point (proper crossing or touching)."""
+
+    def orient(a, b, c):
+        return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (
+            c[..., 0] - a[..., 0]
+        )
+
+    def on_segment(a, b, c):  # c collinear with ab: is it within the box of ab?
+        return (
+            (np.minimum(a[..., 0], b[..., 0]) <= c[..., 0])
+            & (c[..., 0] <= np.maximum(a[..., 0], b[..., 0]))
+            & (np.minimum(a[..., 1], b[..., 1]) <= c[..., 1])
+            & (c[..., 1] <= np.maximum(a[..., 1], b[..., 1]))
+        )
+
+    o1, o2 = orient(p1, p2, q1), orient(p1, p2, q2)
+    o3, o4 = orient(q1, q2, p1), orient(q1, q2, p2)
+    proper = (o1 * o2 < 0) & (o3 * o4 < 0)
+    touch = (
+        ((o1 == 0) & on_segment(p1, p2, q1))
+        | ((o2 == 0) & on_segment(p1, p2, q2))
+        | ((o3 == 0) & on_segment(q1, q2, p1))
+        | ((o4 == 0) & on_segment(q1, q2, p2))
+    )
+    return proper | touch
+
+
+def _simple_polygon_defects(verts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """For each polygon (N, V, 2), -1 if simple, else the index of a crossing edge pair (i*V+j)."""
+    n, v, _ = verts.shape
+    k = np.arange(v)
+    start = verts
+    end = np.take_along_axis(
+        verts, ((k[None, :] + 1) % counts[:, None])[..., None].repeat(2, -1), axis=1
+    )
+    length_ok = np.any(start != end, axis=-1) & (k[None, :] < counts[:, None])
+    rank = np.cumsum(length_ok, axis=1) - 1  # index of each valid edge in the compacted polygon
+    n_valid = length_ok.sum(axis=1)
+    i, j = np.triu_indices(v, 1)
+    both = length_ok[:, i] & length_ok[:, j]
+    ri, rj = rank[:, i], rank[:, j]
+    adjacent = (rj - ri == 1) | ((ri == 0) & (rj == n_valid[:, None] - 1))
+    cross = _segments_cross(start[:, i], end[:, i], start[:, j], end[:, j])
+    # adjacent edges share a vertex; they are defective only when they fold back on each other
+    di = end[:, i] - start[:, i]
+    dj = end[:, j] - start[:, j]
+    det = di[..., 0] * dj[..., 1] - di[..., 1] * dj[..., 0]
+    fold = (det == 0) & (np.sum(di * dj, axis=-1) < 0)
+    bad = both & np.where(adjacent, fold, cross)
+    first = np.argmax(bad, axis=1)
+    return np.where(bad.any(axis=1), i[first] * v + j[first], -1)
+
+
+def _polygon_local_moments(ax: np.ndarray, ay: np.ndarray, order: int) -> np.ndarray:
+    """Moments of polygons given as (V, N) vertex arrays about the local origin.
+
+    Each edge (a, b) closes a triangle (0, a, b) with the origin; for the homogeneous part of
+    order k, int_T (s x + t y)^k = 2|T| k!/(k+2)! sum_{r=0..k} (s.a)^r (s.b)^(k-r), so the
+    moments of order k are the coefficients of the complete homogeneous polynomial h_k(A, B)
+    of the linear forms A = a_x s + a_y t and B = b_x s + b_y t, built by h_k = A h_(k-1) + B^k.
+    """
+    bx = np.roll(ax, -1, axis=0)
+    by = np.roll(ay, -1, axis=0)
+    det = ax * by - bx * ay  # twice the signed triangle area
+    out = np.zeros((order + 1, order + 1, ax.shape[1]))
+    out[0, 0] = det.sum(axis=0) / 2.0
+    b_pow = [det]  # coefficients of det * B^k, coefficient p multiplies s^p t^(k-p)
+    h = [det]  # coefficients of det * h_k(A, B)
+    for k in range(1, order + 1):
+        nb, nh = [], []
+        for p in range(k + 1):
+            if p == 0:
+                tb, th = by * b_pow[0], ay * h[0]
+            elif p == k:
+                tb, th = bx * b_pow[k - 1], ax * h[k - 1]
+            else:
+                tb = bx * b_pow[p - 1] + by * b_pow[p]
+                th = ax * h[p - 1] + ay * h[p]
+            nb.append(tb)
+            nh.append(th + tb)
+        b_pow, h = nb, nh
+        scale = factorial(k) / factorial(k + 2)
+        for p in range(k + 1):
+            out[p, k - p] = h[p].sum(axis=0) * (scale / comb(k, p))
+    return np.moveaxis(out, -1, 0)
+
+
+def polygon_moments(vertices, order: int = 5, check: bool = True) -> Moments:
+    """Exact moments of polygons in normalized image coordinates (Green's theorem).
+
+    Parameters
+    ----------
+    vertices : array (..., V, 2) or sequence of (Vi, 2) arrays
+        Vertices (x, y) in order, clockwise or counter-clockwise; the last vertex connects to the
+        first. A ragged sequence is padded internally (its batch axis is the sequence).
+    order : int
+        Highest total order i + j computed (>= 1).
+    check : bool
+        Reject degenerate polygons: fewer than 3 vertices, NaN/inf, zero area, self-intersection
+        (the latter costs O(V^2) per polygon).
+    """
+    order = _check_order(order)
+    verts, counts, batch = _as_padded_polygons(vertices)
+    if np.any(counts < 3):
+        k = int(np.argmax(counts < 3))
+        raise InputError(f"polygon {k}: needs at least 3 vertices, got {int(counts[k])}")
+    if not np.all(np.isfinite(verts)):
+        k = int(np.argmax(~np.isfinite(verts).all(axis=(1, 2))))
+        raise InputError(f"polygon {k}: vertices contain NaN or inf")
+    n = verts.shape[0]
+    vmask = np.arange(verts.shape[1])[None, :] < counts[:, None]
+    origin = (verts * vmask[..., None]).sum(axis=1) / counts[:, None]
+    m_local = np.empty((n, order + 1, order + 1))
+    for s in range(0, n, _CHUNK):
+        local = verts[s : s + _CHUNK] - origin[s : s + _CHUNK, None, :]
+        ax = np.ascontiguousarray(local[..., 0].T)
+        ay = np.ascontiguousarray(local[..., 1].T)
+        m_local[s : s + _CHUNK] = _polygon_local_moments(ax, ay, order)
+    area = m_local[:, 0, 0]
+    if check:
+        extent = np.ptp(verts, axis=1).max(axis=1)
+        tiny = np.abs(area) <= 1e-12 * extent**2
+        if np.any(tiny):
+            k = int(np.argmax(tiny))
+            raise InputError(f"polygon {k}: zero area (collinear or repeated vertices)")
+        for s in range(0, n, _CHUNK):
+            defects = _simple_polygon_defects(verts[s : s + _CHUNK], counts[s : s + _CHUNK])
+            if np.any(defects >= 0):
+                k = int(np.argmax(defects >= 0))
+                ei, ej = divmod(int(defects[k]), verts.shape[1])
+                raise InputError(
+                    f"polygon {s + k}: self-intersecting (edges {ei} and {ej} cross or touch)"
+                )
+    elif np.any(area == 0):
+        raise InputError(f"polygon {int(np.argmax(area == 0))}: zero area")
+    m_local *= np.sign(area)[:, None, None]  # clockwise polygons give negative Green integrals
+    result = _from_local(m_local, origin[:, 0], origin[:, 1], order, discrete=False)
+    shape = batch + (order + 1, order + 1)
+    return Moments(result.m.reshape(shape), result.mu.reshape(shape), order, False)
+
+
+# ---------------------------------------------------------------------------------------------
+# Masks
+
+
+def _pixel_weights(coord: np.ndarray, h: float, order: int, pixel: str) -> np.ndarray:
+    """Per-pixel weights w[k, i] with sum_k w[k, i] = moment of order i along one axis."""
+    powers = np.arange(order + 1)
+    if pixel == "point":  # eq. 2.17 at pixel centres, times the pixel size
+        return coord[:, None] ** powers * h
+    hi = (coord[:, None] + h / 2) ** (powers + 1)  # exact integral over the pixel's extent
+    lo = (coord[:, None] - h / 2) ** (powers + 1)
+    return (hi - lo) / (powers + 1)
+
+
+def mask_moments(mask, intrinsics: Intrinsics, order: int = 5, pixel: str = "area") -> Moments:
+    """Moments of a binary mask in normalized image coordinates.
+
+    Parameters
+    ----------
+    mask : array (H, W) or (B, H, W)
+        Nonzero pixels belong to the object (bool, integer or float).
+    intrinsics : Intrinsics
+        Maps pixel (u, v) to x = (u - cx)/fx, y = (v - cy)/fy.
+    pixel : "area" or "point"
+        ``"area"``: each pixel is the square it covers, integrated exactly (the moments of the
+        union of pixel squares). ``"point"``: each pixel is a point at its centre weighted by the
+        pixel area 1/(fx fy) (eq. 2.17 scaled; what ``cv2.moments`` computes in pixels).
+    """
+    order = _check_order(order)
+    if not isinstance(intrinsics, Intrinsics):
+        raise InputError("mask_moments needs camera intrinsics (an Intrinsics instance)")
+    if pixel not in ("area", "point"):
+        raise InputError(f"pixel must be 'area' or 'point', got {pixel!r}")
+    mask = np.asarray(mask)
+    if mask.ndim not in (2, 3) or mask.dtype == object:
+        raise InputError(f"mask must be a 2-D (H, W) or 3-D (B, H, W) array, got shape {mask.shape}")
+    if mask.dtype.kind not in "biuf":
+        raise InputError(f"mask must be boolean or numeric, got dtype {mask.dtype}")
+    if mask.ndim == 3:
+        parts = [mask_moments(mk, intrinsics, order, pixel) for mk in mask]
+        return Moments(
+            np.stack([p.m for p in parts]), np.stack([p.mu for p in parts]), order, False
+        )
+    if mask.dtype.kind == "f" and not np.all(np.isfinite(mask)):
+        raise InputError("mask contains NaN or inf")
+    import cv2  # lazily: importing the core stays light
+
+    binary = mask.view(np.uint8) if mask.dtype == bool else (mask != 0).view(np.uint8)
+    u0, v0, w, h = cv2.boundingRect(np.ascontiguousarray(binary))
+    if w == 0 or h == 0:
+        raise InputError("empty mask: no pixel belongs to the object")
+    roi = binary[v0 : v0 + h, u0 : u0 + w]
+    # coordinates relative to the ROI centre, in the normalized image plane
+    ou = u0 + (w - 1) / 2.0
+    ov = v0 + (h - 1) / 2.0
+    xs = (np.arange(u0, u0 + w) - ou) / intrinsics.fx
+    ys = (np.arange(v0, v0 + h) - ov) / intrinsics.fy
+    wx = _pixel_weights(xs, 1.0 / intrinsics.fx, order, pixel)
+    wy = _pixel_weights(ys, 1.0 / intrinsics.fy, order, pixel)
+    rows = roi.astype(np.float64) @ wx  # (h, order+1): x-moments of each row
+    m_local = (rows.T @ wy) * order_mask(order)
+    ox = (ou - intrinsics.cx) / intrinsics.fx
+    oy = (ov - intrinsics.cy) / intrinsics.fy
+    return _from_local(m_local, ox, oy, order, discrete=False)
+
+
+# ---------------------------------------------------------------------------------------------
+# Point sets
+
+
+def point_moments(points, order: int = 5) -> Moments:
+    """Discrete moments of point sets (eqs. 2.17-2.18): m_ij = sum_k x_k^i y_k^j.
+
+    ``points`` has shape (..., K, 2) in normalized image coordinates.
+    """
+    order = _check_order(order)
+    pts = np.asarray(points, dtype=float) if not isinstance(points, np.ndarray) else points
+    if pts.dtype == object or pts.ndim < 2 or pts.shape[-1] != 2:
+        raise InputError(f"points must have shape (..., K, 2), got {np.shape(pts)}")
+    if pts.shape[-2] == 0:
+        raise InputError("empty point set: no points given")
+    pts = pts.astype(float, copy=False)
+    if not np.all(np.isfinite(pts)):
+        raise InputError("points contain NaN or inf")
+    origin = pts.mean(axis=-2)
+    local = pts - origin[..., None, :]
+    powers = np.arange(order + 1)
+    xp = local[..., 0, None] ** powers  # (..., K, n+1)
+    yp = local[..., 1, None] ** powers
+    m_local = np.swapaxes(xp, -1, -2) @ yp * order_mask(order)
+    return _from_local(m_local, origin[..., 0], origin[..., 1], order, discrete=True)
