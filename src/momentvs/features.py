@@ -72,8 +72,8 @@ EQUATIONS: dict[str, str] = {
 FEATURE_NAMES: tuple[str, ...] = tuple(EQUATIONS)
 
 # highest moment order each feature uses (its interaction matrix needs one more)
-_ORDER = {"xg": 1, "yg": 1, "a": 0, "an": 0, "xn": 1, "yn": 1, "I3": 2, "I1": 2, "px": 3}
-_ORDER.update({"hu1": 2, "hu2": 2, "alpha": 3})
+_ORDER = {"xg": 1, "yg": 1, "a": 0, "an": 0, "xn": 1, "yn": 1, "I3": 2, "I1": 2, "px": 2}
+_ORDER.update({"hu1": 2, "hu2": 2})  # everything else uses third-order moments
 
 
 def _needed_order(name: str) -> int:

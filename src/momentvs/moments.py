@@ -226,30 +226,58 @@ def _segments_cross(p1, p2, q1, q2) -> np.ndarray:
     return proper | touch
 
 
-def _simple_polygon_defects(verts: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """For each polygon (N, V, 2), -1 if simple, else the index of a crossing edge pair (i*V+j)."""
-    n, v, _ = verts.shape
-    k = np.arange(v)
-    start = verts
-    end = np.take_along_axis(
-        verts, ((k[None, :] + 1) % counts[:, None])[..., None].repeat(2, -1), axis=1
-    )
-    length_ok = np.any(start != end, axis=-1) & (k[None, :] < counts[:, None])
+def _edges(verts: np.ndarray, counts: np.ndarray):
+    """Edge start/end points, which edges have non-zero length, and their compacted rank."""
+    k = np.arange(verts.shape[1])
+    nxt = (k[None, :] + 1) % counts[:, None]
+    end = np.take_along_axis(verts, np.repeat(nxt[..., None], 2, axis=-1), axis=1)
+    length_ok = np.any(verts != end, axis=-1) & (k[None, :] < counts[:, None])
     rank = np.cumsum(length_ok, axis=1) - 1  # index of each valid edge in the compacted polygon
-    n_valid = length_ok.sum(axis=1)
-    i, j = np.triu_indices(v, 1)
-    both = length_ok[:, i] & length_ok[:, j]
-    ri, rj = rank[:, i], rank[:, j]
-    adjacent = (rj - ri == 1) | ((ri == 0) & (rj == n_valid[:, None] - 1))
-    cross = _segments_cross(start[:, i], end[:, i], start[:, j], end[:, j])
+    return verts, end, length_ok, rank, length_ok.sum(axis=1)
+
+
+def _pair_defects(start, end, ok, rank, n_valid, i, j) -> np.ndarray:
+    """Which edge pairs (i, j) make a polygon non-simple: crossing, touching or folding back."""
+    ri, rj = rank[..., i], rank[..., j]
+    adjacent = (np.abs(rj - ri) == 1) | (np.minimum(ri, rj) == 0) & (
+        np.maximum(ri, rj) == n_valid[..., None] - 1
+    )
+    cross = _segments_cross(start[..., i, :], end[..., i, :], start[..., j, :], end[..., j, :])
     # adjacent edges share a vertex; they are defective only when they fold back on each other
-    di = end[:, i] - start[:, i]
-    dj = end[:, j] - start[:, j]
+    di = end[..., i, :] - start[..., i, :]
+    dj = end[..., j, :] - start[..., j, :]
     det = di[..., 0] * dj[..., 1] - di[..., 1] * dj[..., 0]
     fold = (det == 0) & (np.sum(di * dj, axis=-1) < 0)
-    bad = both & np.where(adjacent, fold, cross)
-    first = np.argmax(bad, axis=1)
-    return np.where(bad.any(axis=1), i[first] * v + j[first], -1)
+    return ok[..., i] & ok[..., j] & np.where(adjacent, fold, cross)
+
+
+_DENSE_PAIRS_MAX_V = 48  # above this, candidate pairs come from a sweep over x-extents
+
+
+def _simple_polygon_defects(verts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """For each polygon (N, V, 2), -1 if simple, else the index of a defective edge pair (i*V+j)."""
+    n, v, _ = verts.shape
+    start, end, ok, rank, n_valid = _edges(verts, counts)
+    if v <= _DENSE_PAIRS_MAX_V:  # all pairs, vectorized over the batch
+        i, j = np.triu_indices(v, 1)
+        bad = _pair_defects(start, end, ok, rank, n_valid, i, j)
+        first = np.argmax(bad, axis=1)
+        return np.where(bad.any(axis=1), i[first] * v + j[first], -1)
+    out = np.full(n, -1)
+    for p in range(n):  # large polygons: only pairs whose x-extents overlap
+        lo = np.minimum(start[p, :, 0], end[p, :, 0])
+        hi = np.maximum(start[p, :, 0], end[p, :, 0])
+        order = np.argsort(lo, kind="stable")
+        stop = np.searchsorted(lo[order], hi[order], side="right")
+        span = stop - np.arange(v) - 1
+        a = np.repeat(np.arange(v), span)
+        b = a + 1 + (np.arange(span.sum()) - np.repeat(np.cumsum(span) - span, span))
+        i, j = order[a], order[b]
+        bad = _pair_defects(start[p], end[p], ok[p], rank[p], n_valid[p], i, j)
+        if bad.any():
+            k = int(np.argmax(bad))
+            out[p] = min(i[k], j[k]) * v + max(i[k], j[k])
+    return out
 
 
 def _polygon_local_moments(ax: np.ndarray, ay: np.ndarray, order: int) -> np.ndarray:
@@ -319,11 +347,13 @@ def polygon_moments(vertices, order: int = 5, check: bool = True) -> Moments:
         m_local[s : s + _CHUNK] = _polygon_local_moments(ax, ay, order)
     area = m_local[:, 0, 0]
     if check:
-        extent = np.ptp(verts, axis=1).max(axis=1)
-        tiny = np.abs(area) <= 1e-12 * extent**2
-        if np.any(tiny):
-            k = int(np.argmax(tiny))
-            raise InputError(f"polygon {k}: zero area (collinear or repeated vertices)")
+        centred = (verts - origin[:, None, :]) * vmask[..., None]
+        cov = np.einsum("nvi,nvj->nij", centred, centred)
+        det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] ** 2
+        flat = det <= 1e-24 * (cov[:, 0, 0] + cov[:, 1, 1]) ** 2
+        if np.any(flat):
+            k = int(np.argmax(flat))
+            raise InputError(f"polygon {k}: zero area (all vertices are collinear)")
         for s in range(0, n, _CHUNK):
             defects = _simple_polygon_defects(verts[s : s + _CHUNK], counts[s : s + _CHUNK])
             if np.any(defects >= 0):
@@ -332,6 +362,11 @@ def polygon_moments(vertices, order: int = 5, check: bool = True) -> Moments:
                 raise InputError(
                     f"polygon {s + k}: self-intersecting (edges {ei} and {ej} cross or touch)"
                 )
+        extent = np.ptp(verts, axis=1).max(axis=1)
+        tiny = np.abs(area) <= 1e-12 * extent**2
+        if np.any(tiny):
+            k = int(np.argmax(tiny))
+            raise InputError(f"polygon {k}: zero area (collinear or repeated vertices)")
     elif np.any(area == 0):
         raise InputError(f"polygon {int(np.argmax(area == 0))}: zero area")
     m_local *= np.sign(area)[:, None, None]  # clockwise polygons give negative Green integrals
