@@ -68,7 +68,7 @@ def _result_json(moments: Moments, features: dict) -> dict:
     return {
         "moments": {k: _finite_or_none(v) for k, v in moments.as_dict().items()},
         "features": {k: _finite_or_none(f.v) for k, f in features.items()},
-        "interaction": {k: [_finite_or_none(x) for x in f.d] for k, f in features.items()},
+        "interaction": {k: [_finite_or_none(x) for x in f.L] for k, f in features.items()},
     }
 
 
@@ -154,7 +154,7 @@ def _print_table(index: int, label: str, moments: Moments, features: dict) -> No
     for axis in ("vx", "vy", "vz", "wx", "wy", "wz"):
         table.add_column(f"L {axis}", justify="right")
     for name, f in features.items():
-        table.add_row(name, EQUATIONS[name], f"{float(f.v): .6g}", *(f"{x: .4g}" for x in f.d))
+        table.add_row(name, EQUATIONS[name], f"{float(f.v): .6g}", *(f"{x: .4g}" for x in f.L))
     console.print(table)
     m = moments
     console.print(

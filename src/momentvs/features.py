@@ -40,7 +40,7 @@ import numpy as np
 
 from . import jet
 from .errors import InputError
-from .interaction import as_plane, interaction_central, interaction_raw
+from .interaction import as_plane, central_interaction_t, raw_interaction_t
 from .jet import Jet
 from .moments import Moments
 
@@ -102,8 +102,8 @@ class FeatureContext:
         self.a_star = float(a_star)
         self.z_star = float(z_star)
         self.alpha_ref = alpha_ref
-        self._L_raw = interaction_raw(moments, self.plane)
-        self._L_mu = interaction_central(moments, self.plane)
+        self._L_raw = raw_interaction_t(moments, self.plane)  # (6, order, order, ...)
+        self._L_mu = central_interaction_t(moments, self.plane)
         self._cache: dict[str, Jet] = {}
 
     def mu(self, i: int, j: int) -> Jet:
@@ -115,7 +115,7 @@ class FeatureContext:
                     f"the interaction matrix of mu{i}{j} needs moments of order {i + j + 1}; "
                     f"these have order {self.moments.order}"
                 )
-            self._cache[key] = Jet(self.moments.mu[..., i, j], self._L_mu[..., i, j, :])
+            self._cache[key] = Jet(self.moments.mu[..., i, j], self._L_mu[:, i, j])
         return self._cache[key]
 
     def m(self, i: int, j: int) -> Jet:
@@ -127,7 +127,7 @@ class FeatureContext:
                     f"the interaction matrix of m{i}{j} needs moments of order {i + j + 1}; "
                     f"these have order {self.moments.order}"
                 )
-            self._cache[key] = Jet(self.moments.m[..., i, j], self._L_raw[..., i, j, :])
+            self._cache[key] = Jet(self.moments.m[..., i, j], self._L_raw[:, i, j])
         return self._cache[key]
 
     def get(self, name: str) -> Jet:
@@ -365,5 +365,5 @@ def stack(features: dict[str, Jet], names: Iterable[str]) -> tuple[np.ndarray, n
     """Stack chosen features into s (..., k) and L_s (..., k, 6)."""
     names = list(names)
     s = np.stack([features[n].v for n in names], axis=-1)
-    L = np.stack([features[n].d for n in names], axis=-2)
+    L = np.stack([features[n].L for n in names], axis=-2)
     return s, L

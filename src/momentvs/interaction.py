@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import InputError
-from .moments import Moments, order_mask, translate_moments
+from .moments import Moments, _translate_t, batch_last, order_mask
 
 
 def as_plane(plane, batch_shape: tuple[int, ...]) -> np.ndarray:
@@ -34,55 +34,78 @@ def as_plane(plane, batch_shape: tuple[int, ...]) -> np.ndarray:
         ) from None
 
 
-def _shifted(arr: np.ndarray, order: int):
-    """Return get(di, dj) -> arr[..., i + di, j + dj] on the (order, order) grid, zero outside."""
-    pad = [(0, 0)] * (arr.ndim - 2) + [(1, 1), (1, 1)]
-    padded = np.pad(arr, pad)
+def _shifted(arr_t: np.ndarray, order: int):
+    """For batch-last arr_t (n, n, ...): get(di, dj) -> arr[i + di, j + dj] on the (order, order)
+    grid, zero outside."""
+    padded = np.pad(arr_t, [(1, 1), (1, 1)] + [(0, 0)] * (arr_t.ndim - 2))
 
     def get(di: int, dj: int) -> np.ndarray:
-        return padded[..., 1 + di : 1 + di + order, 1 + dj : 1 + dj + order]
+        return padded[1 + di : 1 + di + order, 1 + dj : 1 + dj + order]
 
     return get
+
+
+def _grid(order: int, batch_ndim: int):
+    shape = (order, order) + (1,) * batch_ndim
+    i = np.arange(order, dtype=float).reshape((order, 1) + (1,) * batch_ndim)
+    j = np.arange(order, dtype=float).reshape((1, order) + (1,) * batch_ndim)
+    mask = order_mask(order - 1).reshape(shape)
+    return i, j, mask
 
 
 def _check(moments: Moments) -> None:
     if not isinstance(moments, Moments):
         raise InputError("interaction matrices need a Moments instance")
-    if moments.order < 1:
-        raise InputError("interaction matrices need moments of order >= 1")
+
+
+def _plane_t(moments: Moments, plane):
+    plane = as_plane(plane, moments.batch_shape)
+    return plane[..., 0], plane[..., 1], plane[..., 2]
+
+
+def _to_public(L_t: np.ndarray) -> np.ndarray:
+    """(6, order, order, ...) -> (..., order, order, 6)."""
+    return np.moveaxis(L_t, (0, 1, 2), (-1, -3, -2))
+
+
+def raw_interaction_t(moments: Moments, plane) -> np.ndarray:
+    """Batch-last L_mij, shape (6, order, order, ...): eqs. 2.32-2.33 (point-set variant)."""
+    order = moments.order
+    A, B, C = _plane_t(moments, plane)
+    m = _shifted(batch_last(moments.m), order)
+    i, j, mask = _grid(order, len(moments.batch_shape))
+    delta = 0.0 if moments.discrete else 3.0  # the divergence term of eq. 2.22
+    lone = delta / 3.0  # 1 for regions, 0 for point sets
+    s = i + j + delta
+    m_ij = m(0, 0)
+    L = np.empty((6, order, order) + moments.batch_shape)
+    L[0] = -i * (A * m_ij + B * m(-1, 1) + C * m(-1, 0)) - lone * A * m_ij
+    L[1] = -j * (A * m(1, -1) + B * m_ij + C * m(0, -1)) - lone * B * m_ij
+    L[2] = s * (A * m(1, 0) + B * m(0, 1) + C * m_ij) - lone * C * m_ij
+    L[3] = s * m(0, 1) + j * m(0, -1)
+    L[4] = -s * m(1, 0) - i * m(-1, 0)
+    L[5] = i * m(-1, 1) - j * m(1, -1)
+    return L * mask
 
 
 def interaction_raw(moments: Moments, plane=(0.0, 0.0, 1.0)) -> np.ndarray:
     """L_mij for all i + j <= order - 1 (eqs. 2.32-2.33; discrete variant for point sets)."""
     _check(moments)
-    order = moments.order
-    plane = as_plane(plane, moments.batch_shape)
-    A, B, C = (plane[..., k, None, None] for k in range(3))
-    m = _shifted(moments.m, order)
-    i = np.arange(order)[:, None].astype(float)
-    j = np.arange(order)[None, :].astype(float)
-    delta = 0.0 if moments.discrete else 3.0  # the divergence term of eq. 2.22
-    lone = delta / 3.0  # 1 for regions, 0 for point sets
-    s = i + j + delta
-    m_ij = m(0, 0)
-    vx = -i * (A * m_ij + B * m(-1, 1) + C * m(-1, 0)) - lone * A * m_ij
-    vy = -j * (A * m(1, -1) + B * m_ij + C * m(0, -1)) - lone * B * m_ij
-    vz = s * (A * m(1, 0) + B * m(0, 1) + C * m_ij) - lone * C * m_ij
-    wx = s * m(0, 1) + j * m(0, -1)
-    wy = -s * m(1, 0) - i * m(-1, 0)
-    wz = i * m(-1, 1) - j * m(1, -1)
-    L = np.stack([vx, vy, vz, wx, wy, wz], axis=-1)
-    return L * order_mask(order - 1)[..., None]
+    return _to_public(raw_interaction_t(moments, plane))
 
 
-def interaction_centroid(moments: Moments, plane=(0.0, 0.0, 1.0), L_raw=None):
-    """(L_xg, L_yg) from L_m00, L_m10, L_m01: L_xg = (L_m10 - x_g L_m00) / m00."""
-    if L_raw is None:
-        L_raw = interaction_raw(moments, plane)
-    m00 = moments.m00[..., None]
-    L_xg = (L_raw[..., 1, 0, :] - moments.xg[..., None] * L_raw[..., 0, 0, :]) / m00
-    L_yg = (L_raw[..., 0, 1, :] - moments.yg[..., None] * L_raw[..., 0, 0, :]) / m00
+def _centroid_t(moments: Moments, L_raw_t: np.ndarray):
+    m00 = moments.m00
+    L_xg = (L_raw_t[:, 1, 0] - moments.xg * L_raw_t[:, 0, 0]) / m00
+    L_yg = (L_raw_t[:, 0, 1] - moments.yg * L_raw_t[:, 0, 0]) / m00
     return L_xg, L_yg
+
+
+def interaction_centroid(moments: Moments, plane=(0.0, 0.0, 1.0)):
+    """(L_xg, L_yg), each (..., 6), from L_m00, L_m10, L_m01: L_xg = (L_m10 - x_g L_m00) / m00."""
+    _check(moments)
+    L_xg, L_yg = _centroid_t(moments, raw_interaction_t(moments, plane))
+    return np.moveaxis(L_xg, 0, -1), np.moveaxis(L_yg, 0, -1)
 
 
 def interaction_central_chain(moments: Moments, plane=(0.0, 0.0, 1.0)) -> np.ndarray:
@@ -92,19 +115,55 @@ def interaction_central_chain(moments: Moments, plane=(0.0, 0.0, 1.0)) -> np.nda
     Exact for regions and point sets alike.
     """
     _check(moments)
+    return _to_public(_central_chain_t(moments, plane))
+
+
+def _central_chain_t(moments: Moments, plane) -> np.ndarray:
     order = moments.order
-    L_raw = interaction_raw(moments, plane)
-    L_xg, L_yg = interaction_centroid(moments, plane, L_raw)
-    # translate each of the six velocity components like a moment array
-    L_t = np.moveaxis(L_raw, -1, -3)  # (..., 6, order, order)
-    shifted = translate_moments(L_t, -moments.xg[..., None], -moments.yg[..., None], order - 1)
-    L = np.moveaxis(shifted, -3, -1)
-    mu = _shifted(moments.mu, order)
-    p = np.arange(order)[:, None].astype(float)
-    q = np.arange(order)[None, :].astype(float)
-    L = L - (p * mu(-1, 0))[..., None] * L_xg[..., None, None, :]
-    L = L - (q * mu(0, -1))[..., None] * L_yg[..., None, None, :]
-    return L * order_mask(order - 1)[..., None]
+    L_raw = raw_interaction_t(moments, plane)
+    L_xg, L_yg = _centroid_t(moments, L_raw)
+    # translate each of the six velocity components like a moment array: axes (o, o, 6, ...)
+    L = np.moveaxis(_translate_t(np.moveaxis(L_raw, 0, 2), -moments.xg, -moments.yg, order - 1), 2, 0)
+    mu = _shifted(batch_last(moments.mu), order)
+    i, j, mask = _grid(order, len(moments.batch_shape))
+    L = L - (i * mu(-1, 0))[None] * L_xg[:, None, None]
+    L = L - (j * mu(0, -1))[None] * L_yg[:, None, None]
+    return L * mask
+
+
+def central_interaction_t(moments: Moments, plane) -> np.ndarray:
+    """Batch-last L_muij, shape (6, order, order, ...); see :func:`interaction_central`."""
+    if moments.discrete:
+        return _central_chain_t(moments, plane)
+    order = moments.order
+    A, B, C = _plane_t(moments, plane)
+    mu_t = batch_last(moments.mu)
+    mu = _shifted(mu_t, order)
+    i, j, mask = _grid(order, len(moments.batch_shape))
+    m00 = moments.m00
+    xg, yg = moments.xg, moments.yg
+    n11, n20, n02 = mu_t[1, 1] / m00, mu_t[2, 0] / m00, mu_t[0, 2] / m00
+    mu_ij = mu(0, 0)
+    L = np.empty((6, order, order) + moments.batch_shape)
+    L[0] = -(i + 1) * A * mu_ij - i * B * mu(-1, 1)
+    L[1] = -j * A * mu(1, -1) - (j + 1) * B * mu_ij
+    L[3] = (
+        (i + j + 3) * mu(0, 1)
+        + i * xg * mu(-1, 1)
+        + (i + 2 * j + 3) * yg * mu_ij
+        - 4 * i * n11 * mu(-1, 0)
+        - 4 * j * n02 * mu(0, -1)
+    )
+    L[4] = (
+        -(i + j + 3) * mu(1, 0)
+        - (2 * i + j + 3) * xg * mu_ij
+        - j * yg * mu(1, -1)
+        + 4 * i * n20 * mu(-1, 0)
+        + 4 * j * n11 * mu(0, -1)
+    )
+    L[2] = -A * L[4] + B * L[3] + (i + j + 2) * C * mu_ij
+    L[5] = i * mu(-1, 1) - j * mu(1, -1)
+    return L * mask
 
 
 def interaction_central(moments: Moments, plane=(0.0, 0.0, 1.0)) -> np.ndarray:
@@ -114,38 +173,4 @@ def interaction_central(moments: Moments, plane=(0.0, 0.0, 1.0)) -> np.ndarray:
     (i + j + 3) mu_(i,j+1) as in Chaumette (2004), eq. 15.
     """
     _check(moments)
-    if moments.discrete:
-        return interaction_central_chain(moments, plane)
-    order = moments.order
-    plane = as_plane(plane, moments.batch_shape)
-    A, B, C = (plane[..., k, None, None] for k in range(3))
-    mu = _shifted(moments.mu, order)
-    i = np.arange(order)[:, None].astype(float)
-    j = np.arange(order)[None, :].astype(float)
-    m00 = moments.m00[..., None, None]
-    xg = moments.xg[..., None, None]
-    yg = moments.yg[..., None, None]
-    n11 = moments.mu[..., 1, 1, None, None] / m00
-    n20 = moments.mu[..., 2, 0, None, None] / m00
-    n02 = moments.mu[..., 0, 2, None, None] / m00
-    mu_ij = mu(0, 0)
-    vx = -(i + 1) * A * mu_ij - i * B * mu(-1, 1)
-    vy = -j * A * mu(1, -1) - (j + 1) * B * mu_ij
-    wx = (
-        (i + j + 3) * mu(0, 1)
-        + i * xg * mu(-1, 1)
-        + (i + 2 * j + 3) * yg * mu_ij
-        - 4 * i * n11 * mu(-1, 0)
-        - 4 * j * n02 * mu(0, -1)
-    )
-    wy = (
-        -(i + j + 3) * mu(1, 0)
-        - (2 * i + j + 3) * xg * mu_ij
-        - j * yg * mu(1, -1)
-        + 4 * i * n20 * mu(-1, 0)
-        + 4 * j * n11 * mu(0, -1)
-    )
-    vz = -A * wy + B * wx + (i + j + 2) * C * mu_ij
-    wz = i * mu(-1, 1) - j * mu(1, -1)
-    L = np.stack([vx, vy, vz, wx, wy, wz], axis=-1)
-    return L * order_mask(order - 1)[..., None]
+    return _to_public(central_interaction_t(moments, plane))

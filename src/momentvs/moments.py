@@ -100,35 +100,61 @@ def _check_order(order) -> int:
     return int(order)
 
 
+def batch_last(a: np.ndarray) -> np.ndarray:
+    """View (..., n, n) moment arrays as (n, n, ...): the layout every kernel here works in."""
+    return np.moveaxis(a, (-2, -1), (0, 1))
+
+
+def batch_first(a: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`batch_last`."""
+    return np.moveaxis(a, (0, 1), (-2, -1))
+
+
+def _translate_t(mt: np.ndarray, tx, ty, order: int) -> np.ndarray:
+    """Batch-last kernel of :func:`translate_moments`: mt (n, n, ...), tx and ty broadcast to mt[0, 0]."""
+    n = order + 1
+    tx = np.asarray(tx, dtype=float)
+    ty = np.asarray(ty, dtype=float)
+    txp, typ = [1.0, tx], [1.0, ty]
+    for _ in range(2, n):
+        txp.append(txp[-1] * tx)
+        typ.append(typ[-1] * ty)
+    rest = np.broadcast_shapes(mt.shape[2:], tx.shape, ty.shape)
+    along_x = np.empty((n, n) + rest)
+    for p in range(n):
+        acc = mt[p]
+        for k in range(p):
+            acc = acc + comb(p, k) * (txp[p - k] * mt[k])
+        along_x[p] = acc
+    out = np.empty((n, n) + rest)
+    for q in range(n):
+        acc = along_x[:, q]
+        for l in range(q):
+            acc = acc + comb(q, l) * (typ[q - l] * along_x[:, l])
+        out[:, q] = acc
+    out[~order_mask(order)] = 0.0
+    return out
+
+
 def translate_moments(m: np.ndarray, tx, ty, order: int) -> np.ndarray:
     """Moments of the same region moved by (tx, ty): m'_pq = sum C(p,k) C(q,l) tx^(p-k) ty^(q-l) m_kl.
 
-    Exact (binomial theorem); ``tx`` and ``ty`` broadcast against the batch shape of ``m``.
+    Exact (binomial theorem); ``m`` has shape (..., order+1, order+1) and ``tx``, ``ty``
+    broadcast against its batch shape.
     """
-    n = order + 1
-    tx = np.asarray(tx, dtype=float)[..., None, None]
-    ty = np.asarray(ty, dtype=float)[..., None, None]
-    p = np.arange(n)[:, None]
-    k = np.arange(n)[None, :]
-    binom = np.array([[comb(i, j) for j in range(n)] for i in range(n)], dtype=float)
-    expo = np.clip(p - k, 0, None)
-    lower = (k <= p).astype(float)
-    tmat_x = binom * lower * tx**expo
-    tmat_y = binom * lower * ty**expo
-    out = tmat_x @ m @ np.swapaxes(tmat_y, -1, -2)
-    return out * order_mask(order)
+    return batch_first(_translate_t(batch_last(np.asarray(m, dtype=float)), tx, ty, order))
 
 
-def _from_local(m_local: np.ndarray, ox, oy, order: int, discrete: bool) -> Moments:
-    """Moments about a local origin (ox, oy) -> raw moments about 0 and central moments."""
-    m00 = m_local[..., 0, 0]
-    dx = m_local[..., 1, 0] / m00
-    dy = m_local[..., 0, 1] / m00
-    mu = translate_moments(m_local, -dx, -dy, order)
-    mu[..., 1, 0] = 0.0  # exactly zero by definition
-    mu[..., 0, 1] = 0.0
-    m = translate_moments(m_local, ox, oy, order)
-    return Moments(m=m, mu=mu, order=order, discrete=discrete)
+def _from_local(m_local_t: np.ndarray, ox, oy, order: int, discrete: bool) -> Moments:
+    """Batch-last moments about a local origin (ox, oy) -> raw moments about 0 and central ones."""
+    m00 = m_local_t[0, 0]
+    dx = m_local_t[1, 0] / m00
+    dy = m_local_t[0, 1] / m00
+    mu = _translate_t(m_local_t, -dx, -dy, order)
+    mu[1, 0] = 0.0  # exactly zero by definition
+    mu[0, 1] = 0.0
+    m = _translate_t(m_local_t, ox, oy, order)
+    return Moments(m=batch_first(m), mu=batch_first(mu), order=order, discrete=discrete)
 
 
 def moments_from_raw(m, order: int | None = None, discrete: bool = False) -> Moments:
@@ -144,7 +170,7 @@ def moments_from_raw(m, order: int | None = None, discrete: bool = False) -> Mom
         raise InputError("raw moments contain NaN or inf")
     if np.any(m[..., 0, 0] <= 0):
         raise InputError("m00 must be positive (an empty region or point set has no moments)")
-    return _from_local(m, 0.0, 0.0, order, discrete)
+    return _from_local(np.ascontiguousarray(batch_last(m)), 0.0, 0.0, order, discrete)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -311,7 +337,7 @@ def _polygon_local_moments(ax: np.ndarray, ay: np.ndarray, order: int) -> np.nda
         scale = factorial(k) / factorial(k + 2)
         for p in range(k + 1):
             out[p, k - p] = h[p].sum(axis=0) * (scale / comb(k, p))
-    return np.moveaxis(out, -1, 0)
+    return out
 
 
 def polygon_moments(vertices, order: int = 5, check: bool = True) -> Moments:
@@ -339,13 +365,13 @@ def polygon_moments(vertices, order: int = 5, check: bool = True) -> Moments:
     n = verts.shape[0]
     vmask = np.arange(verts.shape[1])[None, :] < counts[:, None]
     origin = (verts * vmask[..., None]).sum(axis=1) / counts[:, None]
-    m_local = np.empty((n, order + 1, order + 1))
+    m_local = np.empty((order + 1, order + 1, n))  # batch-last
     for s in range(0, n, _CHUNK):
         local = verts[s : s + _CHUNK] - origin[s : s + _CHUNK, None, :]
         ax = np.ascontiguousarray(local[..., 0].T)
         ay = np.ascontiguousarray(local[..., 1].T)
-        m_local[s : s + _CHUNK] = _polygon_local_moments(ax, ay, order)
-    area = m_local[:, 0, 0]
+        m_local[..., s : s + _CHUNK] = _polygon_local_moments(ax, ay, order)
+    area = m_local[0, 0]
     if check:
         centred = (verts - origin[:, None, :]) * vmask[..., None]
         cov = np.einsum("nvi,nvj->nij", centred, centred)
@@ -369,10 +395,15 @@ def polygon_moments(vertices, order: int = 5, check: bool = True) -> Moments:
             raise InputError(f"polygon {k}: zero area (collinear or repeated vertices)")
     elif np.any(area == 0):
         raise InputError(f"polygon {int(np.argmax(area == 0))}: zero area")
-    m_local *= np.sign(area)[:, None, None]  # clockwise polygons give negative Green integrals
-    result = _from_local(m_local, origin[:, 0], origin[:, 1], order, discrete=False)
-    shape = batch + (order + 1, order + 1)
-    return Moments(result.m.reshape(shape), result.mu.reshape(shape), order, False)
+    m_local *= np.sign(area)  # clockwise polygons give negative Green integrals
+    shape = (order + 1, order + 1) + batch
+    return _from_local(
+        m_local.reshape(shape),
+        origin[:, 0].reshape(batch),
+        origin[:, 1].reshape(batch),
+        order,
+        discrete=False,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -465,4 +496,5 @@ def point_moments(points, order: int = 5) -> Moments:
     xp = local[..., 0, None] ** powers  # (..., K, n+1)
     yp = local[..., 1, None] ** powers
     m_local = np.swapaxes(xp, -1, -2) @ yp * order_mask(order)
-    return _from_local(m_local, origin[..., 0], origin[..., 1], order, discrete=True)
+    m_local_t = np.ascontiguousarray(batch_last(m_local))
+    return _from_local(m_local_t, origin[..., 0], origin[..., 1], order, discrete=True)
