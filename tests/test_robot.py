@@ -1,0 +1,237 @@
+import json
+import time
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from momentvs.cli_robot import robot_app
+from momentvs.errors import InputError
+from momentvs.geometry import pose_from_thesis, rotation_screw_matrix, rotz
+from momentvs.robot import (
+    FreeCamera,
+    SimArm,
+    UnreachableError,
+    camera_to_joint_velocity,
+    ik,
+    pose_error,
+    sample_workspace_poses,
+    solve_ik,
+    vp6242,
+    vp6242_table_3_1,
+)  # fmt: skip
+from momentvs.robot.dh import dh_transform
+
+TABLE_5_10 = {
+    "A": [314.05, 37.05, 413.32, 166.21, -11.40, -16.25],
+    "B": [308.93, -57.99, 434.48, 200.75, -8.26, 10.25],
+    "C": [368.71, -74.09, 386.80, 200.14, -3.59, 12.00],
+    "D": [257.79, -27.34, 495.22, 196.62, 6.91, 22.33],
+    "E": [276.98, 51.01, 249.78, 163.99, 15.68, 16.01],
+    "desired": [307.5, 0, 300, 180, 0, 0],
+}
+ROBOT = vp6242()
+
+
+def random_q(rng, n, margin=0.05):
+    lo, hi = ROBOT.qlim[:, 0] + margin, ROBOT.qlim[:, 1] - margin
+    return rng.uniform(lo, hi, (n, 6))
+
+
+def test_dh_transform_eq_2_2_known_values():
+    T = dh_transform(np.pi / 2, 0.1, 0.2, np.pi / 2)
+    assert np.allclose(T, [[0, 0, 1, 0], [1, 0, 0, 0.2], [0, 1, 0, 0.1], [0, 0, 0, 1]])
+
+
+def test_fk_known_configuration():
+    # L pose with the tool down: flange 0.070 m below the wrist centre
+    T = ROBOT.fkine(np.radians([0, 0, 90, 0, 90, 0]))
+    base = ROBOT.base
+    # in the DH base frame: wrist centre at (-0.21, 0, 0.26), flange at (-0.21, 0, 0.19)
+    p_base = np.array([-0.21, 0, 0.26 - 0.07 - 0.02])
+    assert np.allclose(T[:3, 3], base[:3, :3] @ p_base + base[:3, 3])
+    assert np.allclose(T[:3, 2], [0, 0, -1])  # optical axis down
+    frames = ROBOT.fkine_all(np.zeros(6))
+    assert frames.shape == (8, 4, 4) and np.allclose(frames[-1], ROBOT.fkine(np.zeros(6)))
+
+
+def test_batched_fk_matches_single():
+    q = random_q(np.random.default_rng(0), 20)
+    Tb = ROBOT.fkine(q)
+    assert np.allclose(Tb[5], ROBOT.fkine(q[5]))
+    assert np.allclose(ROBOT.jacobian(q)[3], ROBOT.jacobian(q[3]))
+    assert np.allclose(ROBOT.jacobian(q, "tool")[3], ROBOT.jacobian(q[3], "tool"))
+
+
+@pytest.mark.parametrize("frame", ["world", "base", "tool"])
+def test_jacobian_matches_finite_differences(frame):
+    rng = np.random.default_rng(1)
+    for q in random_q(rng, 10):
+        J = ROBOT.jacobian(q, frame)
+        T0 = ROBOT.fkine(q)
+        Jn = np.empty((6, 6))
+        h = 1e-6
+        for i in range(6):
+            dq = np.zeros(6)
+            dq[i] = h
+            Tp, Tm = ROBOT.fkine(q + dq), ROBOT.fkine(q - dq)
+            v = (Tp[:3, 3] - Tm[:3, 3]) / (2 * h)
+            W = (Tp[:3, :3] - Tm[:3, :3]) / (2 * h) @ T0[:3, :3].T
+            Jn[:, i] = np.r_[v, W[2, 1], W[0, 2], W[1, 0]]
+        if frame == "base":
+            Jn = rotation_screw_matrix(ROBOT.base[:3, :3].T) @ Jn
+        elif frame == "tool":
+            Jn = rotation_screw_matrix(T0[:3, :3].T) @ Jn
+        assert np.linalg.norm(J - Jn) <= 1e-6 * np.linalg.norm(J)
+
+
+def test_fk_ik_round_trip_random_configurations():
+    rng = np.random.default_rng(2)
+    for q in random_q(rng, 200):
+        T = ROBOT.fkine(q)
+        res = solve_ik(ROBOT, T, q0=q + 0.1)
+        assert res.reachable
+        assert ROBOT.within_limits(res.q)
+        _, em, er = pose_error(T, ROBOT.fkine(res.q))
+        assert em < 1e-6 and er < 1e-6
+
+
+def test_ik_over_thesis_workspace_and_timing():
+    poses = sample_workspace_poses(300, np.random.default_rng(3))
+    ok, t = 0, []
+    for T in poses:
+        t0 = time.perf_counter()
+        res = solve_ik(ROBOT, T)
+        t.append(time.perf_counter() - t0)
+        if res.reachable:
+            ok += 1
+            assert ROBOT.within_limits(res.q)
+            _, em, er = pose_error(T, ROBOT.fkine(res.q))
+            assert em < 1e-6 and er < 1e-6
+    assert ok >= 0.98 * len(poses)  # mounting chosen for >99 % (module models)
+    assert np.median(t) < 5e-3  # ~0.5 ms measured; generous for slow CI
+
+
+@pytest.mark.parametrize("name", list(TABLE_5_10))
+def test_thesis_poses_reachable(name):
+    T = pose_from_thesis(*TABLE_5_10[name])
+    q = ik(ROBOT, T)
+    assert ROBOT.within_limits(q)
+    assert np.allclose(ROBOT.fkine(q), T, atol=1e-9)
+
+
+def test_table_3_1_as_printed_misses_desired_pose():
+    res = solve_ik(vp6242_table_3_1(), pose_from_thesis(*TABLE_5_10["desired"]))
+    assert not res.reachable
+
+
+def test_unreachable_pose_raises_clear_error():
+    T = pose_from_thesis(1000, 0, 300, 180, 0, 0)
+    with pytest.raises(UnreachableError, match=r"1000\.00.*unreachable.*residual"):
+        ik(ROBOT, T)
+    res = solve_ik(ROBOT, T)
+    assert not res.reachable and res.error_m > 0.3 and ROBOT.within_limits(res.q)
+    assert issubclass(UnreachableError, InputError)
+
+
+def test_joint_limit_excludes_solution():
+    # a configuration reachable only with J3 beyond its limit
+    lim = ROBOT.qlim.copy()
+    q = np.radians([10, 20, 100, 10, 40, 0])
+    lim[2] = np.radians([19, 90])
+    r2 = ROBOT.__class__(ROBOT.d, ROBOT.a, ROBOT.alpha, ROBOT.offset, lim, ROBOT.qd_max,
+                         ROBOT.base, ROBOT.tool, "limited", ROBOT.q_home)  # fmt: skip
+    res = solve_ik(r2, ROBOT.fkine(q))
+    if res.reachable:  # another branch may reach it, but never beyond the limit
+        assert r2.within_limits(res.q)
+    assert r2.within_limits(res.q)
+
+
+def test_velocity_conversion_reproduces_screw():
+    rng = np.random.default_rng(4)
+    q = np.radians([5, 40, 110, 10, 30, 20])
+    v = rng.normal(size=6) * 0.01
+    qd = camera_to_joint_velocity(ROBOT, q, v, limit=False)
+    assert np.allclose(ROBOT.jacobian(q, "tool") @ qd, v, atol=1e-12)
+    # eq. 3.2 with T_v = blockdiag(R, R)
+    R = ROBOT.fkine(q)[:3, :3]
+    assert np.allclose(ROBOT.jacobian(q) @ qd, rotation_screw_matrix(R) @ v)
+
+
+def test_velocity_conversion_damped_near_singularity_and_limited():
+    q = np.radians([0, 40, 110, 0, 0.001, 0])  # wrist singular (q5 ~ 0)
+    v = np.array([0, 0, 0, 0.1, 0.05, 0.0])
+    qd = camera_to_joint_velocity(ROBOT, q, v, limit=False)
+    assert np.all(np.isfinite(qd)) and np.max(np.abs(qd)) < 50.0
+    qd_raw = np.linalg.pinv(ROBOT.jacobian(q, "tool")) @ v
+    assert np.max(np.abs(qd_raw)) > np.max(np.abs(qd))
+    fast = camera_to_joint_velocity(ROBOT, np.radians([5, 40, 110, 10, 30, 20]), v * 100)
+    unl = camera_to_joint_velocity(ROBOT, np.radians([5, 40, 110, 10, 30, 20]), v * 100,
+                                   limit=False)  # fmt: skip
+    assert np.isclose(np.max(np.abs(fast) / ROBOT.qd_max), 1.0)
+    assert np.allclose(fast / np.linalg.norm(fast), unl / np.linalg.norm(unl))
+
+
+def test_free_camera_exact_integration():
+    cam = FreeCamera(pose_from_thesis(307.5, 0, 300, 180, 0, 0))
+    cam.step([0, 0, 0.1, 0, 0, 0], 1.0)  # 0.1 m along the optical axis (down)
+    assert np.allclose(cam.pose[:3, 3], [0.3075, 0, 0.2])
+    cam.step([0, 0, 0, 0, 0, np.pi / 2], 1.0)
+    assert np.allclose(cam.pose[:3, :3], np.diag([1, -1, -1]) @ rotz(np.pi / 2))
+
+
+def test_sim_arm_lag_and_determinism():
+    q0 = np.radians([0, 40, 110, 0, 30, 0])
+    u = np.array([0.1, 0, 0, 0, 0, 0])
+    arm = SimArm(ROBOT, q0, tau=0.05, h=1e-3)
+    s = arm.step(u, 0.05)
+    assert np.isclose(s.qd[0], 0.1 * (1 - np.exp(-1)))
+    expect = q0[0] + 0.1 * 0.05 - 0.1 * 0.05 * (1 - np.exp(-1))
+    assert np.isclose(s.q_true[0], expect)
+    assert np.allclose(s.T_world_cam, ROBOT.fkine(s.q_true))
+    runs = []
+    for _ in range(2):
+        a = SimArm(ROBOT, q0, tau=0.02, noise_std=1e-4, seed=7)
+        runs.append([a.step(u, 1 / 30).q for _ in range(5)])
+    assert np.array_equal(runs[0], runs[1])
+    ideal = SimArm(ROBOT, q0, tau=0.0)
+    assert np.allclose(ideal.step(u, 0.5).q_true[0], q0[0] + 0.05)
+
+
+def test_sim_arm_respects_limits():
+    q0 = np.radians([150, 40, 110, 0, 30, 0])
+    arm = SimArm(ROBOT, q0, tau=0.0)
+    s = arm.step(np.array([10.0, 0, 0, 0, 0, 0]), 2.0)
+    assert np.isclose(s.q_true[0], ROBOT.qlim[0, 1]) and s.qd[0] == 0.0
+    assert ROBOT.within_limits(s.q_true)
+    with pytest.raises(InputError):
+        SimArm(ROBOT, np.radians([170, 0, 90, 0, 0, 0]))
+
+
+runner = CliRunner()
+
+
+def test_cli_ik_json_shape_and_values():
+    res = runner.invoke(robot_app, ["ik", "--pose", "307.5,0,300,180,0,0", "--json"])
+    assert res.exit_code == 0
+    out = json.loads(res.output)
+    assert set(out) == {"reachable", "q_deg", "error_mm", "error_deg"}
+    assert out["reachable"] is True and len(out["q_deg"]) == 6
+    assert out["error_mm"] < 1e-6 and out["error_deg"] < 1e-6
+    q = ",".join(str(v) for v in out["q_deg"])
+    fk = json.loads(runner.invoke(robot_app, ["fk", "--q", q, "--json"]).output)
+    assert np.allclose([fk[k] for k in ("x_mm", "y_mm", "z_mm", "rx_deg")], [307.5, 0, 300, 180])
+
+
+def test_cli_unreachable_and_bad_input():
+    res = runner.invoke(robot_app, ["ik", "--pose", "1000,0,300,180,0,0", "--json"])
+    assert res.exit_code == 0 and json.loads(res.output)["reachable"] is False
+    res = runner.invoke(robot_app, ["ik", "--pose", "1000,0,300,180,0,0"])
+    assert res.exit_code == 1 and "unreachable" in res.output
+    for args in (["ik", "--pose", "1,2,3"], ["ik", "--pose", "a,0,0,0,0,0"],
+                 ["fk", "--q", "0,0,90"], ["fk", "--q", "0,0,x,0,0,0"]):  # fmt: skip
+        res = runner.invoke(robot_app, args)
+        assert res.exit_code == 2, args
+        assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1
+    res = runner.invoke(robot_app, ["fk", "--q=-10,0,90,0,90,0"])
+    assert res.exit_code == 0 and "mm" in res.output
