@@ -15,8 +15,13 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from momentvs import FEATURE_NAMES, camera_preset, compute_features, mask_moments  # noqa: E402
-from momentvs import polygon_moments  # noqa: E402
+from momentvs import (  # noqa: E402
+    FEATURE_NAMES,
+    camera_preset,
+    compute_features,
+    mask_moments,
+    polygon_moments,  # noqa: E402
+)
 
 
 def best_of(fn, repeat=5):
@@ -74,7 +79,9 @@ def main() -> dict[str, float]:
     intr = camera_preset("d415-1280x720")
     mask = np.zeros((720, 1280), np.uint8)
     t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
-    outline = np.stack([640 + 120 * np.cos(t) * (1 + 0.3 * np.sin(3 * t)), 360 + 90 * np.sin(t)], -1)
+    outline = np.stack(
+        [640 + 120 * np.cos(t) * (1 + 0.3 * np.sin(3 * t)), 360 + 90 * np.sin(t)], -1
+    )
     cv2.fillPoly(mask, [outline.astype(np.int32)], 1)
     full = np.ones((720, 1280), bool)
 
@@ -88,7 +95,10 @@ def main() -> dict[str, float]:
     print("1280x720 mask (target ~ 6 % of the frame), median:")
     print(f"  frame copy (floor)                       {m_copy * 1e3:8.3f} ms")
     print(f"  mask_moments, order 5                    {m_mask * 1e3:8.3f} ms   (target < 1 ms)")
-    print(f"  cv2.moments, order 3 only (reference)    {m_cv * 1e3:8.3f} ms   ratio {m_mask / m_cv:.2f}")
+    print(
+        f"  cv2.moments, order 3 only (reference)    {m_cv * 1e3:8.3f} ms"
+        f"   ratio {m_mask / m_cv:.2f}"
+    )
     print(f"  mask_moments, order 5, all-ones frame    {m_full * 1e3:8.3f} ms   (worst case)")
     results.update(mask_ms=m_mask * 1e3, mask_full_ms=m_full * 1e3, cv2_moments_ms=m_cv * 1e3)
     return results

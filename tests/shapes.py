@@ -1,4 +1,4 @@
-"""Test shapes and scenes: random non-symmetric polygons, tilted planes, camera motion (eq. 2.10)."""
+"""Test scenes: random non-symmetric polygons, tilted planes, camera motion (eq. 2.10)."""
 
 from __future__ import annotations
 

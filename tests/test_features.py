@@ -210,3 +210,17 @@ def test_feature_errors():
         compute_features(M5, names=["bogus"])
     with pytest.raises(InputError, match="positive"):
         compute_features(M5, a_star=-1)
+
+
+def test_long_batches_are_computed_in_blocks_with_identical_results(monkeypatch):
+    import momentvs.features as features
+
+    P, normals = random_scenes(50, v=8, seed=92)
+    xy, plane = image_of(P, normals)
+    M = polygon_moments(xy)
+    whole = compute_features(M, plane, alpha_ref=np.zeros(50))
+    monkeypatch.setattr(features, "_CHUNK", 7)
+    blocks = compute_features(M, plane, alpha_ref=np.zeros(50))
+    for name in FEATURE_NAMES:
+        np.testing.assert_array_equal(blocks[name].value, whole[name].value)
+        np.testing.assert_array_equal(blocks[name].L, whole[name].L)

@@ -22,10 +22,17 @@ def test_rectangle_raw_and_central_closed_form():
     w, h = x1 - x0, y1 - y0
     for p in range(6):
         for q in range(6 - p):
-            raw = (x1 ** (p + 1) - x0 ** (p + 1)) / (p + 1) * (y1 ** (q + 1) - y0 ** (q + 1)) / (q + 1)
+            raw = (
+                (x1 ** (p + 1) - x0 ** (p + 1))
+                / (p + 1)
+                * (y1 ** (q + 1) - y0 ** (q + 1))
+                / (q + 1)
+            )
             assert M.m[p, q] == pytest.approx(raw, rel=1e-12, abs=1e-22)
             even = p % 2 == 0 and q % 2 == 0
-            central = w ** (p + 1) * h ** (q + 1) / ((p + 1) * (q + 1) * 2 ** (p + q)) if even else 0
+            central = (
+                w ** (p + 1) * h ** (q + 1) / ((p + 1) * (q + 1) * 2 ** (p + q)) if even else 0
+            )
             assert M.mu[p, q] == pytest.approx(central, rel=1e-10, abs=1e-22)
     assert np.all(M.m[~order_mask(5)] == 0)
 

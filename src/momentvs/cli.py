@@ -90,7 +90,9 @@ def _load_polygons(path: Path) -> list[tuple[np.ndarray, tuple[float, float, flo
         try:
             verts = np.asarray(entry["vertices"], dtype=float)
         except (TypeError, ValueError):
-            raise InputError(f"{path}: polygon {k}: vertices must be [[x, y], ...] numbers") from None
+            raise InputError(
+                f"{path}: polygon {k}: vertices must be [[x, y], ...] numbers"
+            ) from None
         if verts.ndim != 2 or verts.shape[1] != 2:
             raise InputError(f"{path}: polygon {k}: vertices must be [[x, y], ...] pairs")
         plane = entry.get("plane", [0.0, 0.0, 1.0])
@@ -115,7 +117,10 @@ def read_mask(path: Path) -> np.ndarray:
         raise InputError(f"cannot read {path} as an image (PNG or JPEG expected)")
     if img.ndim == 3:
         colour = img[..., :3]
-        if not (np.array_equal(colour[..., 0], colour[..., 1]) and np.array_equal(colour[..., 1], colour[..., 2])):
+        if not (
+            np.array_equal(colour[..., 0], colour[..., 1])
+            and np.array_equal(colour[..., 1], colour[..., 2])
+        ):
             return None  # an RGB frame, not a mask
         img = colour[..., 0]
     if img.dtype != np.uint8:
@@ -146,7 +151,7 @@ def _print_table(index: int, label: str, moments: Moments, features: dict) -> No
     from rich.console import Console
     from rich.table import Table
 
-    console = Console()
+    console = Console(width=max(Console().width, 150))
     table = Table(title=f"[{index}] {label}", title_justify="left")
     table.add_column("feature")
     table.add_column("eq.")
@@ -165,9 +170,13 @@ def _print_table(index: int, label: str, moments: Moments, features: dict) -> No
 
 @app.command("features")
 def features_command(
-    image: Path = typer.Argument(None, help="Binary mask (PNG/JPEG) or RGB frame.", show_default=False),
+    image: Path = typer.Argument(
+        None, help="Binary mask (PNG/JPEG) or RGB frame.", show_default=False
+    ),
     polygons: Path = typer.Option(
-        None, "--polygons", help='JSON {"polygons": [{"vertices": [[x, y], ...], "plane": [A, B, C]}]}'
+        None,
+        "--polygons",
+        help='JSON {"polygons": [{"vertices": [[x, y], ...], "plane": [A, B, C]}]}'
         " in normalized image coordinates.",
     ),
     intrinsics: str = typer.Option(None, "--intrinsics", help="fx,fy,cx,cy in pixels."),
@@ -194,13 +203,17 @@ def features_command(
                 try:
                     moments = polygon_moments(verts, order=5)
                 except InputError as exc:
-                    raise InputError(f"{polygons}: polygon {k}: {str(exc).split(': ', 1)[-1]}") from None
+                    raise InputError(
+                        f"{polygons}: polygon {k}: {str(exc).split(': ', 1)[-1]}"
+                    ) from None
                 inputs.append((f"{polygons} polygon {k}", moments, pl))
         else:
             if intrinsics is not None and camera is not None:
                 raise InputError("give --intrinsics or --camera, not both")
             if intrinsics is None and camera is None:
-                raise InputError("an image needs camera intrinsics: --intrinsics fx,fy,cx,cy or --camera")
+                raise InputError(
+                    "an image needs camera intrinsics: --intrinsics fx,fy,cx,cy or --camera"
+                )
             intr = parse_intrinsics(intrinsics) if intrinsics is not None else camera_preset(camera)
             pl = tuple(parse_numbers(plane, 3, "--plane"))
             inputs.append((str(image), _image_moments(image, intr, 5), pl))

@@ -111,7 +111,8 @@ def interaction_centroid(moments: Moments, plane=(0.0, 0.0, 1.0)):
 def interaction_central_chain(moments: Moments, plane=(0.0, 0.0, 1.0)) -> np.ndarray:
     """L_muij by the chain rule through mu_pq = sum C(p,k) C(q,l) (-xg)^(p-k) (-yg)^(q-l) m_kl.
 
-    dmu_pq/dxg = -p mu_(p-1,q), so L_mu_pq = T(-xg, -yg) L_m - p mu_(p-1,q) L_xg - q mu_(p,q-1) L_yg.
+    dmu_pq/dxg = -p mu_(p-1,q), so
+    L_mu_pq = T(-xg, -yg) L_m - p mu_(p-1,q) L_xg - q mu_(p,q-1) L_yg.
     Exact for regions and point sets alike.
     """
     _check(moments)
@@ -123,7 +124,9 @@ def _central_chain_t(moments: Moments, plane) -> np.ndarray:
     L_raw = raw_interaction_t(moments, plane)
     L_xg, L_yg = _centroid_t(moments, L_raw)
     # translate each of the six velocity components like a moment array: axes (o, o, 6, ...)
-    L = np.moveaxis(_translate_t(np.moveaxis(L_raw, 0, 2), -moments.xg, -moments.yg, order - 1), 2, 0)
+    L = np.moveaxis(
+        _translate_t(np.moveaxis(L_raw, 0, 2), -moments.xg, -moments.yg, order - 1), 2, 0
+    )
     mu = _shifted(batch_last(moments.mu), order)
     i, j, mask = _grid(order, len(moments.batch_shape))
     L = L - (i * mu(-1, 0))[None] * L_xg[:, None, None]

@@ -2,7 +2,8 @@
 
 A :class:`Jet` carries a value ``v`` (shape ``(...)``) and its interaction matrix ``d``, stored
 component-first (shape ``(6, ...)``, so that every operation runs over the contiguous batch;
-``L`` gives it as ``(..., 6)``), with dv/dt = L @ (vx, vy, vz, wx, wy, wz). Arithmetic on jets applies the chain
+``L`` gives it as ``(..., 6)``), with dv/dt = L @ (vx, vy, vz, wx, wy, wz).
+Arithmetic on jets applies the chain
 rule, so a feature written once as a formula of moment jets yields both its value and its exact
 interaction matrix, L_f = sum_ij (df/dmu_ij) L_mu_ij, for any plane (A, B, C).
 """
@@ -52,9 +53,7 @@ class Jet:
 
     def __mul__(self, other):
         if isinstance(other, Jet):
-            return Jet(
-                self.v * other.v, self.d * other.v + other.d * self.v
-            )
+            return Jet(self.v * other.v, self.d * other.v + other.d * self.v)
         return Jet(self.v * other, self.d * other)
 
     __rmul__ = __mul__

@@ -111,7 +111,7 @@ def batch_first(a: np.ndarray) -> np.ndarray:
 
 
 def _translate_t(mt: np.ndarray, tx, ty, order: int) -> np.ndarray:
-    """Batch-last kernel of :func:`translate_moments`: mt (n, n, ...), tx and ty broadcast to mt[0, 0]."""
+    """Batch-last kernel of :func:`translate_moments`: mt (n, n, ...), shifts broadcast to mt[0, 0]."""
     n = order + 1
     tx = np.asarray(tx, dtype=float)
     ty = np.asarray(ty, dtype=float)
@@ -137,7 +137,9 @@ def _translate_t(mt: np.ndarray, tx, ty, order: int) -> np.ndarray:
 
 
 def translate_moments(m: np.ndarray, tx, ty, order: int) -> np.ndarray:
-    """Moments of the same region moved by (tx, ty): m'_pq = sum C(p,k) C(q,l) tx^(p-k) ty^(q-l) m_kl.
+    """Moments of the same region moved by (tx, ty).
+
+    m'_pq = sum_kl C(p,k) C(q,l) tx^(p-k) ty^(q-l) m_kl.
 
     Exact (binomial theorem); ``m`` has shape (..., order+1, order+1) and ``tx``, ``ty``
     broadcast against its batch shape.
@@ -441,7 +443,9 @@ def mask_moments(mask, intrinsics: Intrinsics, order: int = 5, pixel: str = "are
         raise InputError(f"pixel must be 'area' or 'point', got {pixel!r}")
     mask = np.asarray(mask)
     if mask.ndim not in (2, 3) or mask.dtype == object:
-        raise InputError(f"mask must be a 2-D (H, W) or 3-D (B, H, W) array, got shape {mask.shape}")
+        raise InputError(
+            f"mask must be a 2-D (H, W) or 3-D (B, H, W) array, got shape {mask.shape}"
+        )
     if mask.dtype.kind not in "biuf":
         raise InputError(f"mask must be boolean or numeric, got dtype {mask.dtype}")
     if mask.ndim == 3:

@@ -1,0 +1,82 @@
+"""`momentvs demo`: the features and interaction matrices of the built-in target, checked live.
+
+The D415 (640x480) looks at the targeting pin from the desired pose and from the thesis'
+initial pose A (Table 5.10). For each view the demo prints every feature with its interaction
+matrix for the tilted plane, and the worst relative disagreement between L v and a central
+finite difference of the feature under a small camera motion (eq. 2.10).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .features import EQUATIONS, FEATURE_NAMES, compute_features, wrap_angle
+from .geometry import pose_from_thesis, se3_exp
+from .sim.render import camera_from_target, exact_moments
+
+# Table 5.10 (mm, deg): the desired pose and initial pose A
+VIEWS = {
+    "desired (307.5, 0, 300, 180, 0, 0)": (307.5, 0.0, 300.0, 180.0, 0.0, 0.0),
+    "pose A (314.05, 37.05, 413.32, 166.21, -11.40, -16.25)": (
+        314.05,
+        37.05,
+        413.32,
+        166.21,
+        -11.40,
+        -16.25,
+    ),
+}
+
+
+def _features_at(T_base_cam, target):
+    view = exact_moments(camera_from_target(T_base_cam), target)
+    return view, compute_features(view.moments, view.plane)
+
+
+def finite_difference_check(T_base_cam, target="pin", step=1e-6, seed=0) -> float:
+    """Worst relative error |L v - (f(+h) - f(-h)) / 2h| / (|L| |v|) over all features."""
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=6) * np.array([0.05, 0.05, 0.05, 0.3, 0.3, 0.3])
+    _, F = _features_at(T_base_cam, target)
+    _, Fp = _features_at(T_base_cam @ se3_exp(step * v), target)
+    _, Fm = _features_at(T_base_cam @ se3_exp(-step * v), target)
+    worst = 0.0
+    for name in FEATURE_NAMES:
+        delta = Fp[name].value - Fm[name].value
+        if name == "alpha":
+            delta = wrap_angle(delta)
+        scale = np.linalg.norm(F[name].L) * np.linalg.norm(v)
+        worst = max(worst, float(abs(delta / (2 * step) - F[name].L @ v) / scale))
+    return worst
+
+
+def run_demo(target: str = "pin") -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(width=max(Console().width, 150))
+    console.print(
+        f"[bold]momentvs demo[/bold]: target {target!r}, D415 640x480, exact outline moments"
+    )
+    for label, pose in VIEWS.items():
+        T_base_cam = pose_from_thesis(*pose)
+        view, F = _features_at(T_base_cam, target)
+        A, B, C = view.plane
+        table = Table(title=f"camera at {label}; plane A={A:.4f} B={B:.4f} C={C:.4f}")
+        table.add_column("feature")
+        table.add_column("eq.")
+        table.add_column("value", justify="right")
+        for axis in ("vx", "vy", "vz", "wx", "wy", "wz"):
+            table.add_column(f"L {axis}", justify="right")
+        for name in FEATURE_NAMES:
+            f = F[name]
+            table.add_row(
+                name, EQUATIONS[name], f"{float(f.value): .5g}", *(f"{x: .3g}" for x in f.L)
+            )
+        console.print(table)
+        err = finite_difference_check(T_base_cam, target)
+        depth = camera_from_target(T_base_cam)[2, 3]  # target origin along the optical axis
+        console.print(
+            f"  target {depth * 1e3:.0f} mm in front of the camera; every interaction matrix "
+            f"agrees with finite differences of camera motion to {err:.1e} (relative)\n"
+        )

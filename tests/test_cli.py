@@ -1,0 +1,161 @@
+"""The `momentvs` command line: features of masks and polygons, JSON shape, clear errors."""
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from momentvs import (
+    FEATURE_NAMES,
+    __version__,
+    camera_preset,
+    compute_features,
+    mask_moments,
+    polygon_moments,
+)
+from momentvs.cli import app
+
+from .shapes import random_star_polygons, rasterize
+
+runner = CliRunner()
+
+
+def invoke(*args):
+    return runner.invoke(app, list(args), catch_exceptions=False)
+
+
+def test_version_and_help_on_every_command():
+    result = invoke("--version")
+    assert result.exit_code == 0 and __version__ in result.stdout
+    for cmd in ([], ["features"], ["demo"], ["robot"], ["robot", "fk"], ["robot", "ik"]):
+        result = invoke(*cmd, "--help")
+        assert result.exit_code == 0, cmd
+        assert "Usage" in result.stdout
+
+
+@pytest.fixture
+def polygon_file(tmp_path):
+    polys = random_star_polygons(2, 9, seed=5, radius=(0.03, 0.08))
+    doc = {
+        "polygons": [
+            {"vertices": polys[0].tolist(), "plane": [0.2, -0.4, 3.0]},
+            {"vertices": polys[1].tolist()},
+        ]
+    }
+    path = tmp_path / "polys.json"
+    path.write_text(json.dumps(doc))
+    return path, polys
+
+
+def test_features_json_of_polygons_matches_the_library_at_full_precision(polygon_file):
+    path, polys = polygon_file
+    result = invoke("features", "--polygons", str(path), "--json", "--a-star", "0.01")
+    assert result.exit_code == 0, result.stderr
+    doc = json.loads(result.stdout)
+    assert len(doc["results"]) == 2
+    for res, poly, plane in zip(doc["results"], polys, ([0.2, -0.4, 3.0], [0, 0, 1]), strict=True):
+        assert set(res) == {"moments", "features", "interaction"}
+        M = polygon_moments(poly)
+        F = compute_features(M, plane, a_star=0.01)
+        assert res["moments"]["m00"] == float(M.m00)
+        assert res["moments"]["mu21"] == float(M.mu[2, 1])
+        assert set(res["features"]) == set(FEATURE_NAMES)
+        for name in FEATURE_NAMES:
+            assert res["features"][name] == float(F[name].value)
+            assert res["interaction"][name] == [float(x) for x in F[name].L]
+
+
+def test_features_of_a_mask_png_with_a_camera_preset(tmp_path):
+    intr = camera_preset("d415-640x480")
+    (poly,) = random_star_polygons(1, 11, seed=6, radius=(40, 80))
+    mask = rasterize(poly + [300, 250], 640, 480)
+    path = tmp_path / "mask.png"
+    cv2.imwrite(str(path), mask.astype(np.uint8) * 255)
+    result = invoke("features", str(path), "--camera", "d415-640x480", "--json", "--names", "xg,a")
+    assert result.exit_code == 0, result.stderr
+    res = json.loads(result.stdout)["results"][0]
+    M = mask_moments(mask, intr)
+    assert res["features"] == {"xg": float(M.xg), "a": float(M.m00)}
+    # the same with explicit intrinsics and a plane
+    result = invoke(
+        "features", str(path), "--intrinsics", "612.4,610.6,314.3,237.8", "--plane", "0,0,2"
+    )
+    assert result.exit_code == 0 and "alpha" in result.stdout
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--polygons", "missing.json"], "cannot read"),
+        (["--polygons", "{bad}"], "not valid JSON"),
+        (["--polygons", "{shape}"], "expected"),
+        (["--polygons", "{bowtie}"], "polygon 0: self-intersecting"),
+        (["--polygons", "{two}"], "polygon 0: needs at least 3 vertices"),
+        (["{mask}"], "needs camera intrinsics"),
+        (["{mask}", "--camera", "d999"], "unknown camera preset"),
+        (["{mask}", "--intrinsics", "1,2,3"], "four numbers"),
+        (["{mask}", "--camera", "d415-640x480", "--plane", "0,0"], "--plane must be 3"),
+        (["{empty}", "--camera", "d415-640x480"], "empty mask"),
+        (["{notimage}", "--camera", "d415-640x480"], "cannot read"),
+        ([], "exactly one"),
+        (["--polygons", "{ok}", "--names", "xg,nope"], "unknown feature 'nope'"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(tmp_path, args, message):
+    files = {
+        "bad": "{not json",
+        "shape": json.dumps({"polys": []}),
+        "bowtie": json.dumps({"polygons": [{"vertices": [[0, 0], [1, 1], [1, 0], [0, 1]]}]}),
+        "two": json.dumps({"polygons": [{"vertices": [[0, 0], [1, 1]]}]}),
+        "ok": json.dumps({"polygons": [{"vertices": [[0, 0], [1, 0], [0, 1]]}]}),
+    }
+    paths = {}
+    for key, text in files.items():
+        paths[key] = tmp_path / f"{key}.json"
+        paths[key].write_text(text)
+    mask = np.zeros((48, 64), np.uint8)
+    mask[10:20, 10:30] = 255
+    paths["mask"] = tmp_path / "mask.png"
+    cv2.imwrite(str(paths["mask"]), mask)
+    paths["empty"] = tmp_path / "empty.png"
+    cv2.imwrite(str(paths["empty"]), mask * 0)
+    paths["notimage"] = tmp_path / "notimage.png"
+    paths["notimage"].write_text("hello")
+    args = [a.format(**paths) if "{" in a else a for a in args]
+    result = runner.invoke(app, ["features", *args])
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
+    assert "Traceback" not in result.output
+
+
+def test_installed_entry_point_runs():
+    proc = subprocess.run(
+        [sys.executable, "-m", "momentvs.cli", "--version"], capture_output=True, text=True
+    )
+    assert proc.returncode == 0 and __version__ in proc.stdout
+    proc = subprocess.run(
+        [sys.executable, "-m", "momentvs.cli", "features", "--polygons", "/nonexistent.json"],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+def test_demo_runs_and_reports_the_finite_difference_check():
+    result = invoke("demo")
+    assert result.exit_code == 0
+    assert "pose A" in result.stdout and "finite differences" in result.stdout
+
+
+def test_importing_the_core_does_not_import_torch_or_cv2():
+    code = (
+        "import sys, momentvs, momentvs.features, momentvs.interaction; "
+        "print('torch' in sys.modules, 'cv2' in sys.modules)"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.stdout.split() == ["False", "False"]
