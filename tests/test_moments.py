@@ -233,3 +233,43 @@ def test_as_dict_names():
     assert d["m00"] == pytest.approx(2.0) and d["m10"] == pytest.approx(2.0)
     assert d["mu20"] == pytest.approx(2.0**3 / 12) and d["n20"] == pytest.approx(4 / 12)
     assert set(d) >= {"m00", "m10", "m01", "m20", "m11", "m02", "mu11"}
+
+
+def brute_force_simple(poly):
+    """Reference: no two non-adjacent edges share a point, adjacent ones do not fold back."""
+    from momentvs.moments import _segments_cross
+
+    v = len(poly)
+    edges = [(poly[k], poly[(k + 1) % v]) for k in range(v)]
+    for i in range(v):
+        for j in range(i + 1, v):
+            (a, b), (c, d) = edges[i], edges[j]
+            if j == i + 1 or (i == 0 and j == v - 1):
+                u, w = b - a, d - c
+                if u[0] * w[1] - u[1] * w[0] == 0 and np.dot(u, w) < 0:
+                    return False
+                continue
+            if _segments_cross(a, b, c, d):
+                return False
+    return True
+
+
+@pytest.mark.parametrize("dense_max", [48, 2])  # the sign-test path and the sweep path
+def test_simplicity_check_agrees_with_brute_force(monkeypatch, dense_max):
+    import momentvs.moments as moments
+
+    monkeypatch.setattr(moments, "_DENSE_PAIRS_MAX_V", dense_max)
+    rng = np.random.default_rng(7)
+    polys = [rng.integers(0, 6, (rng.integers(4, 9), 2)).astype(float) for _ in range(300)]
+    polys += [random_star_polygons(1, 12, seed=s)[0] for s in range(20)]
+    u_shape = np.array([[0, 0], [3, 0], [3, 2], [2, 2], [2, 1], [1, 1], [1, 2], [0, 2]], float)
+    polys += [u_shape, u_shape[::-1]]
+    checked = 0
+    for poly in polys:
+        if np.any(np.all(poly == np.roll(poly, -1, axis=0), axis=1)):
+            continue  # repeated consecutive vertices: the reference does not compact them
+        defects = moments._simple_polygon_defects(poly[None], np.array([len(poly)]))
+        assert (defects[0] < 0) == brute_force_simple(poly), poly.tolist()
+        checked += 1
+    assert checked > 200
+    assert moments._simple_polygon_defects(u_shape[None], np.array([8]))[0] == -1

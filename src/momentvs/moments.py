@@ -111,7 +111,7 @@ def batch_first(a: np.ndarray) -> np.ndarray:
 
 
 def _translate_t(mt: np.ndarray, tx, ty, order: int) -> np.ndarray:
-    """Batch-last kernel of :func:`translate_moments`: mt (n, n, ...), shifts broadcast to mt[0, 0]."""
+    """Batch-last kernel of :func:`translate_moments`: mt (n, n, ...), shifts broadcast."""
     n = order + 1
     tx = np.asarray(tx, dtype=float)
     ty = np.asarray(ty, dtype=float)
@@ -264,34 +264,70 @@ def _edges(verts: np.ndarray, counts: np.ndarray):
     return verts, end, length_ok, rank, length_ok.sum(axis=1)
 
 
-def _pair_defects(start, end, ok, rank, n_valid, i, j) -> np.ndarray:
-    """Which edge pairs (i, j) make a polygon non-simple: crossing, touching or folding back."""
-    ri, rj = rank[..., i], rank[..., j]
+def _pair_defects_at(p1, p2, q1, q2, ri, rj, n_valid) -> np.ndarray:
+    """Do edges p1p2 and q1q2 (ranks ri, rj among n_valid edges) make a polygon non-simple?
+
+    Non-adjacent edges must not share a point; adjacent ones must not fold back on each other.
+    """
     adjacent = (np.abs(rj - ri) == 1) | (np.minimum(ri, rj) == 0) & (
-        np.maximum(ri, rj) == n_valid[..., None] - 1
+        np.maximum(ri, rj) == n_valid - 1
     )
-    cross = _segments_cross(start[..., i, :], end[..., i, :], start[..., j, :], end[..., j, :])
-    # adjacent edges share a vertex; they are defective only when they fold back on each other
-    di = end[..., i, :] - start[..., i, :]
-    dj = end[..., j, :] - start[..., j, :]
+    di, dj = p2 - p1, q2 - q1
     det = di[..., 0] * dj[..., 1] - di[..., 1] * dj[..., 0]
     fold = (det == 0) & (np.sum(di * dj, axis=-1) < 0)
-    return ok[..., i] & ok[..., j] & np.where(adjacent, fold, cross)
+    return np.where(adjacent, fold, _segments_cross(p1, p2, q1, q2))
+
+
+def _pair_defects(start, end, ok, rank, n_valid, i, j) -> np.ndarray:
+    """_pair_defects_at for edges i, j (index arrays) of one polygon given as (V, 2) arrays."""
+    bad = _pair_defects_at(start[i], end[i], start[j], end[j], rank[i], rank[j], n_valid)
+    return ok[i] & ok[j] & bad
 
 
 _DENSE_PAIRS_MAX_V = 48  # above this, candidate pairs come from a sweep over x-extents
+
+
+def _dense_candidates(start, end, ok, nxt):
+    """Edge pairs (n, i, j), i < j, that may cross or touch: the endpoints of each edge are not
+    strictly on one side of the other's line. Sign tests on (N, V, V) matrices; a simple polygon
+    leaves only its adjacent pairs and collinear cases, which the exact test then settles."""
+    d = end - start
+    c = d[..., 0] * start[..., 1] - d[..., 1] * start[..., 0]
+    side = np.sign(
+        d[..., :, None, 0] * start[..., None, :, 1]
+        - d[..., :, None, 1] * start[..., None, :, 0]
+        - c[..., :, None]
+    ).astype(np.int8)  # side[n, i, k]: vertex k against the line of edge i
+    ends = np.take_along_axis(side, np.broadcast_to(nxt[:, None, :], side.shape), axis=2)
+    straddle = side * ends <= 0  # edge j touches or crosses the line of edge i
+    v = start.shape[1]
+    upper = np.triu(np.ones((v, v), bool), 1)
+    both = straddle & np.swapaxes(straddle, 1, 2) & upper & ok[:, :, None] & ok[:, None, :]
+    return np.nonzero(both)
 
 
 def _simple_polygon_defects(verts: np.ndarray, counts: np.ndarray) -> np.ndarray:
     """For each polygon (N, V, 2), -1 if simple, else the index of a defective edge pair (i*V+j)."""
     n, v, _ = verts.shape
     start, end, ok, rank, n_valid = _edges(verts, counts)
-    if v <= _DENSE_PAIRS_MAX_V:  # all pairs, vectorized over the batch
-        i, j = np.triu_indices(v, 1)
-        bad = _pair_defects(start, end, ok, rank, n_valid, i, j)
-        first = np.argmax(bad, axis=1)
-        return np.where(bad.any(axis=1), i[first] * v + j[first], -1)
     out = np.full(n, -1)
+    if v <= _DENSE_PAIRS_MAX_V:  # sign-test prefilter, vectorized over the batch
+        nxt = (np.arange(v)[None, :] + 1) % counts[:, None]
+        pn, pi, pj = _dense_candidates(start, end, ok, nxt)
+        if pn.size == 0:
+            return out
+        bad = _pair_defects_at(
+            start[pn, pi],
+            end[pn, pi],
+            start[pn, pj],
+            end[pn, pj],
+            rank[pn, pi],
+            rank[pn, pj],
+            n_valid[pn],
+        )
+        hits = np.flatnonzero(bad)[::-1]  # reversed: the first pair of each polygon wins
+        out[pn[hits]] = pi[hits] * v + pj[hits]
+        return out
     for p in range(n):  # large polygons: only pairs whose x-extents overlap
         lo = np.minimum(start[p, :, 0], end[p, :, 0])
         hi = np.maximum(start[p, :, 0], end[p, :, 0])
