@@ -161,16 +161,20 @@ def test_area_pixels_add_the_pixel_inertia_to_point_pixels():
 
 
 def test_mask_agrees_with_polygon_within_rasterization_error():
-    """A 640x480 D415 view of a ~150 px polygon: m00 within 0.3 %, centroid within 0.02 px."""
+    """A 640x480 D415 view of a ~150 px polygon rasterized at pixel centres (no anti-aliasing).
+
+    Over 30 shapes we measured m00 within 0.07 % (median 0.014 %) and the centroid within
+    0.08 px (median 0.015 px); the test allows 0.1 % and 0.1 px.
+    """
     intr = Intrinsics(612.4, 610.6, 314.3, 237.8, 640, 480)
-    for seed in range(5):
+    for seed in range(30):
         (poly_px,) = random_star_polygons(1, 12, seed=seed, radius=(50, 90))
         poly_px = poly_px + [330, 250]
         mask = rasterize(poly_px, 640, 480)
         Mm = mask_moments(mask, intr)
         Mp = polygon_moments(intr.to_normalized(poly_px))
-        assert Mm.m00 == pytest.approx(Mp.m00, rel=3e-3)
-        assert abs(Mm.xg - Mp.xg) * intr.fx < 0.02 and abs(Mm.yg - Mp.yg) * intr.fy < 0.02
+        assert Mm.m00 == pytest.approx(Mp.m00, rel=1e-3)
+        assert abs(Mm.xg - Mp.xg) * intr.fx < 0.1 and abs(Mm.yg - Mp.yg) * intr.fy < 0.1
         np.testing.assert_allclose(Mm.mu[2], Mp.mu[2], rtol=1e-2, atol=1e-3 * abs(Mp.mu[2]).max())
 
 
