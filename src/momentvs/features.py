@@ -40,6 +40,7 @@ import numpy as np
 
 from . import jet
 from .errors import InputError
+from .geometry import wrap_angle
 from .interaction import as_plane, central_interaction_t, raw_interaction_t
 from .jet import Jet
 from .moments import Moments
@@ -219,12 +220,6 @@ def _alpha(c: FeatureContext) -> Jet:
         ref = np.asarray(c.alpha_ref, dtype=float)
         flip = np.abs(wrap_angle(a0 - ref)) > np.pi / 2
     return Jet(wrap_angle(a0 + np.pi * flip), half.d)
-
-
-def wrap_angle(angle):
-    """Wrap angles to (-pi, pi]."""
-    out = np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2 * np.pi)
-    return out
 
 
 # --- Hu's seven invariants on eta_pq = mu_pq / m00^(1 + (p+q)/2)
