@@ -115,6 +115,13 @@ def _translate_t(mt: np.ndarray, tx, ty, order: int) -> np.ndarray:
     n = order + 1
     tx = np.asarray(tx, dtype=float)
     ty = np.asarray(ty, dtype=float)
+    if mt.ndim == 2 and tx.ndim == 0 and ty.ndim == 0:  # one object: two small matrix products
+        return (
+            _translation_matrix(float(tx), n)
+            @ mt
+            @ _translation_matrix(float(ty), n).T
+            * (order_mask(order))
+        )
     txp, typ = [1.0, tx], [1.0, ty]
     for _ in range(2, n):
         txp.append(txp[-1] * tx)
@@ -133,6 +140,15 @@ def _translate_t(mt: np.ndarray, tx, ty, order: int) -> np.ndarray:
             acc = acc + comb(q, l) * (typ[q - l] * along_x[:, l])
         out[:, q] = acc
     out[~order_mask(order)] = 0.0
+    return out
+
+
+def _translation_matrix(t: float, n: int) -> np.ndarray:
+    """T[p, k] = C(p, k) t^(p - k) for k <= p: moments along one axis move as T @ m."""
+    out = np.zeros((n, n))
+    for p in range(n):
+        for k in range(p + 1):
+            out[p, k] = comb(p, k) * t ** (p - k)
     return out
 
 
@@ -450,12 +466,18 @@ def polygon_moments(vertices, order: int = 5, check: bool = True) -> Moments:
 
 def _pixel_weights(coord: np.ndarray, h: float, order: int, pixel: str) -> np.ndarray:
     """Per-pixel weights w[k, i] with sum_k w[k, i] = moment of order i along one axis."""
-    powers = np.arange(order + 1)
+
+    def powers(x, first, count):  # x^first, ..., x^(first + count - 1) by products
+        cols = [x**first if first else np.ones_like(x)]
+        for _ in range(count - 1):
+            cols.append(cols[-1] * x)
+        return np.stack(cols, axis=1)
+
     if pixel == "point":  # eq. 2.17 at pixel centres, times the pixel size
-        return coord[:, None] ** powers * h
-    hi = (coord[:, None] + h / 2) ** (powers + 1)  # exact integral over the pixel's extent
-    lo = (coord[:, None] - h / 2) ** (powers + 1)
-    return (hi - lo) / (powers + 1)
+        return powers(coord, 0, order + 1) * h
+    hi = powers(coord + h / 2, 1, order + 1)  # exact integral over the pixel's extent
+    lo = powers(coord - h / 2, 1, order + 1)
+    return (hi - lo) / np.arange(1, order + 2)
 
 
 def mask_moments(mask, intrinsics: Intrinsics, order: int = 5, pixel: str = "area") -> Moments:
