@@ -16,7 +16,7 @@ demo: $(STAMP)
 	$(BIN)/momentvs demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py

@@ -12,6 +12,8 @@ import typer
 
 from . import __version__
 from .camera import CAMERA_PRESETS, Intrinsics, camera_preset, parse_intrinsics
+from .cli_render import render_command
+from .cli_robot import robot_app
 from .errors import InputError
 from .features import EQUATIONS, FEATURE_NAMES, compute_features
 from .moments import Moments, mask_moments, polygon_moments
@@ -240,23 +242,8 @@ def demo_command() -> None:
     run_demo()
 
 
-def _register_optional_commands() -> None:
-    """Sub-commands that live in their own modules (robot, render)."""
-    try:
-        from .cli_robot import robot_app
-    except ImportError:
-        pass
-    else:
-        app.add_typer(robot_app, name="robot", help="Forward and inverse kinematics of the arm.")
-    try:
-        from .cli_render import render_command
-    except ImportError:
-        pass
-    else:
-        app.command("render")(render_command)
-
-
-_register_optional_commands()
+app.add_typer(robot_app, name="robot", help="Forward and inverse kinematics of the arm.")
+app.command("render")(render_command)
 
 if __name__ == "__main__":  # pragma: no cover
     app()

@@ -1,0 +1,332 @@
+"""Feature sets for the servo loop: each gives s (k,) and its stacked L (k, 6), plus gains.
+
+==========  ============================================  =======================================
+name        features                                      reference
+==========  ============================================  =======================================
+liu         xg, yg, a, sx_liu, sy_liu, alpha              thesis 5.6 (the comparison method),
+                                                          eqs. 2.37, 2.39, 2.50 [Liu09]
+tahri       xn, yn, an, c1, c2, alpha                     eq. 2.38, eq. 5.4 [T05]
+chaumette   xg, yg, a, px, py, alpha                      eqs. 2.37, 2.39, 2.45 [C04]
+pbvs        c*t_c, theta-u of c*R_c (pose from solvePnP)  [CH06] (PBVS, s* = 0)
+==========  ============================================  =======================================
+
+The desired features ``s*`` (and L*, a*, Z*) are computed once, from the desired view, by
+:meth:`MomentFeatureSet.reference`. The plane (A, B, C) of eq. 2.29 that the interaction
+matrices need comes, per ``plane_source``, from the desired pose for every step
+(``"desired"``, the usual IBVS approximation, needing no depth) or from an estimated pose
+(``"estimated"``: the caller passes the plane of each view, e.g. :func:`plane_from_pose` of a
+PnP estimate, or the exact plane of :func:`momentvs.sim.render.exact_moments`).
+
+Choice of the two ``tahri`` rotation features
+---------------------------------------------
+[T05] controls wx, wy of a non-symmetric object with ratios of its moment invariants (ours:
+c1 = I1/I2, c2 = I3/I4, c3 = I5/I6, c4 = I7/I6, eq. 5.4), which are invariant to translation
+parallel to the image, to scale and to rotation about the optical axis, so that at a
+parallel desired pose their L rows have only wx, wy entries. Measured at the desired pose for
+the target ``pin`` (exact moments), all of c1..c4 (and px, py) give rows with zero
+vx, vy, vz, wz entries (< 3e-12 of the row norm); what tells them apart is the conditioning:
+
+* condition number of the row-normalized 6x6 L of [xn, yn, an, r1, r2, alpha]:
+  (c1, c2) 6.35, (c1, c3) 6.62, (c1, c4) 5.59, (c2, c3) 3.20, (c3, c4) 2.98, (c2, c4) 47.8,
+  (px, py) 13.7 (their wx/wy rows are only 9 deg apart);
+* relative sensitivity ``|L_w| / |s|``: c1 0.68, c2 0.27, c3 0.011, c4 0.81.
+
+c3 is nearly blind to wx, wy (1 % of its value per radian), so pairs with it are well
+conditioned on paper only; (c2, c4) are nearly parallel. Among the rest, (c1, c2) uses only
+second-order moments and squared sums of third-order ones (c4's I6, I7 are quartic in
+third-order moments, the noisiest under pixelation) and is as well conditioned as (c1, c4);
+we use ``c1, c2``.
+
+Gains (Table 5.11)
+------------------
+The thesis' Liu gains are ``[0.9, 0.9, 150, 30, 60, 0.3]`` on features in
+``[px, px, px^2, px^(10/9), px^(10/9), rad]``. With a square, invertible L and per-feature
+gains, ``v = -L^-1 G e`` is unchanged if a feature (and with it its L row) is multiplied by
+any constant, because diagonal matrices commute: ``(D L)^-1 G (D e) = L^-1 G e``. So the
+feature units (pixels versus our normalized coordinates, which differ by fx, fy and fx fy) do
+not change the meaning of a gain: ``g_i`` is a rate (1/s), ``de_i/dt = -g_i e_i``. What does
+change it is the unit of the velocity the law's output was sent as. The DNN row of
+Table 5.11 pins that down: with ``L_DNN ~ I`` (eq. 5.6) the commands are
+``0.09 e_x [mm/s]`` and ``0.003 e_beta``, and the rotation gain only reproduces Table 5.12's
+decay (e.g. alpha: RMS 3.5 deg over 100 s from 16.2 deg, z: RMS 20.7 mm from 113 mm) if the
+arm read translation in mm/s and rotation in rad/s (``0.003 rad/s per deg`` = 0.17 1/s). An L
+built, as ours is, with SI velocity columns (m/s, rad/s) then makes the thesis' translational
+commands 1000 times smaller in SI than they read. For Liu's set, features xg, yg, a steer
+translation (L rows on vx, vz, vy), sx, sy and alpha steer rotation (wx, wy, wz), so the SI
+rates are ``[0.9, 0.9, 150] x 1e-3`` and ``[30, 60, 0.3] x 1``; the latter (30 and 60 1/s) are
+past what a 30 Hz loop can follow (``g dt < 2``), so the Liu defaults are the thesis' values
+scaled per-feature to SI rates *and* capped at a sampled-loop bound, see :data:`LIU_GAINS`.
+
+[Liu09] Liu, Xie, Zhang, "Moment-based visual servoing of a robot with a single camera",
+2009. [T05] Tahri & Chaumette, "Point-based and region-based image moments for visual servoing
+of planar objects", IEEE T-RO 21(6), 2005. [C04] Chaumette, "Image moments: a general and
+useful set of features for visual servoing", IEEE T-RO 20(4), 2004. [CH06] Chaumette &
+Hutchinson, "Visual servo control, Part I: basic approaches", IEEE RAM 13(4), 2006.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..camera import plane_coefficients
+from ..errors import InputError
+from ..features import compute_features, stack
+from ..geometry import invert, skew
+from ..moments import Moments
+
+__all__ = [
+    "FEATURE_SETS",
+    "LIU_GAINS",
+    "TABLE_5_11_LIU_GAINS",
+    "MomentFeatureSet",
+    "PBVSFeatureSet",
+    "Reference",
+    "get_feature_set",
+    "plane_from_pose",
+    "rotation_log",
+    "theta_u_interaction",
+]
+
+#: Table 5.11, Liu row, as printed: gains on [xg, yg, a, sx, sy, alpha] in the thesis' units.
+TABLE_5_11_LIU_GAINS: tuple[float, ...] = (0.9, 0.9, 150.0, 30.0, 60.0, 0.3)
+#: Translation-steering features (their command was read in mm/s), see the module docstring.
+_LIU_SI_FACTOR = np.array([1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0])
+#: Highest per-feature rate (1/s) used by default for a 30 Hz loop: g dt = 1/30 * 1 keeps
+#: the sampled error map e <- (1 - g dt) e well inside (0, 1) even where L changes fast.
+GAIN_CAP = 1.0
+
+
+def _liu_gains() -> np.ndarray:
+    return np.minimum(np.asarray(TABLE_5_11_LIU_GAINS) * _LIU_SI_FACTOR, GAIN_CAP)
+
+
+#: Default SI gains (1/s) of ``liu``: Table 5.11 mapped to SI rates, capped at GAIN_CAP.
+LIU_GAINS: tuple[float, ...] = tuple(float(g) for g in _liu_gains())
+
+
+def plane_from_pose(T_cam_target) -> np.ndarray:
+    """(A, B, C) of the target plane (its z = 0 plane) seen from the camera, eq. 2.29."""
+    T = np.asarray(T_cam_target, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InputError(f"T_cam_target must be a finite 4x4 transform, got shape {T.shape}")
+    return plane_coefficients(T[:3, 2], T[:3, 3])
+
+
+@dataclass(frozen=True)
+class Reference:
+    """What a feature set keeps of the desired view: s*, L*, and what the features need."""
+
+    s: np.ndarray
+    L: np.ndarray
+    plane: np.ndarray
+    a_star: float = 1.0
+    z_star: float = 1.0
+    T_cam_target: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class MomentFeatureSet:
+    """A stack of moment features of :mod:`momentvs.features`.
+
+    Attributes
+    ----------
+    name : str
+    features : names of the k features, in order
+    gains : default per-feature gains (1/s)
+    plane_source : "desired" or "estimated" (see the module docstring)
+    """
+
+    name: str
+    features: tuple[str, ...]
+    gains: tuple[float, ...]
+    plane_source: str = "desired"
+    description: str = ""
+
+    def __post_init__(self):
+        if self.plane_source not in ("desired", "estimated"):
+            raise InputError(
+                f"plane_source must be 'desired' or 'estimated', got {self.plane_source!r}"
+            )
+        if len(self.gains) != len(self.features):
+            raise InputError(f"{len(self.gains)} gains for {len(self.features)} features")
+
+    @property
+    def angles(self) -> np.ndarray:
+        """Which features are angles (their errors are wrapped to (-pi, pi])."""
+        return np.array([f == "alpha" for f in self.features])
+
+    def with_plane_source(self, plane_source: str) -> MomentFeatureSet:
+        """A copy taking the plane from ``"desired"`` or ``"estimated"`` poses."""
+        return MomentFeatureSet(
+            self.name, self.features, self.gains, plane_source, self.description
+        )
+
+    def _compute(self, moments, plane, a_star, z_star):
+        if not isinstance(moments, Moments) or moments.batch_shape != ():
+            raise InputError("a feature set needs the Moments of one view (no batch axis)")
+        f = compute_features(moments, plane, self.features, a_star=a_star, z_star=z_star)
+        return stack(f, self.features)
+
+    def reference(self, moments: Moments, plane) -> Reference:
+        """s*, L* and a*, Z* (depth at the centroid, 1/Z = A xg + B yg + C) of the desired view."""
+        plane = np.asarray(plane, dtype=float)
+        if plane.shape != (3,) or not np.all(np.isfinite(plane)):
+            raise InputError(f"plane must be a finite (A, B, C), got {plane!r}")
+        inv_z = plane @ np.array([moments.xg, moments.yg, 1.0])
+        if not inv_z > 0:
+            raise InputError("the desired view's plane puts the target behind the camera")
+        a_star, z_star = float(moments.m00), float(1.0 / inv_z)
+        s, L = self._compute(moments, plane, a_star, z_star)
+        return Reference(s, L, plane.copy(), a_star, z_star)
+
+    def measure(self, moments: Moments, ref: Reference, plane=None) -> tuple[np.ndarray, np.ndarray]:
+        """s (k,) and L (k, 6) of a view; ``plane`` is needed with ``plane_source="estimated"``."""
+        if self.plane_source == "desired":
+            plane = ref.plane
+        elif plane is None:
+            raise InputError("plane_source='estimated' needs the plane of each view")
+        return self._compute(moments, plane, ref.a_star, ref.z_star)
+
+
+def rotation_log(R) -> np.ndarray:
+    """theta-u (3,) of a rotation matrix, theta in [0, pi]."""
+    R = np.asarray(R, dtype=float)
+    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    th = float(np.arccos(c))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-8:
+        return 0.5 * w
+    if np.pi - th < 1e-6:  # near pi: axis from the symmetric part
+        B = 0.5 * (R + np.eye(3))
+        u = B[np.argmax(np.diag(B))]
+        u = u / np.linalg.norm(u)
+        return th * np.sign(u @ w if abs(u @ w) > 0 else 1.0) * u
+    return th / (2.0 * np.sin(th)) * w
+
+
+def theta_u_interaction(tu) -> np.ndarray:
+    """L_theta-u = I - theta/2 [u]x + (1 - sinc(theta) / sinc^2(theta/2)) [u]x^2 [CH06]."""
+    tu = np.asarray(tu, dtype=float)
+    th = float(np.linalg.norm(tu))
+    if th < 1e-12:
+        return np.eye(3)
+    U = skew(tu / th)
+    sinc = np.sinc(th / np.pi)
+    sinc2 = np.sinc(th / (2.0 * np.pi))
+    return np.eye(3) - 0.5 * th * U + (1.0 - sinc / sinc2**2) * (U @ U)
+
+
+@dataclass(frozen=True)
+class PBVSFeatureSet:
+    """Position-based servoing on the target pose from OpenCV's solvePnP [CH06].
+
+    ``s = (c*t_c, theta-u(c*R_c))`` with ``c*T_c = c*T_o (cT_o)^-1`` and ``s* = 0``;
+    ``L = blockdiag(c*R_c, L_theta-u)``, so eq. 2.7 gives the classical PBVS law
+    ``v = -g R^T c*t_c, w = -g theta-u``: a straight-line path of the camera in 3-D.
+
+    The pose comes from ``cv2.solvePnP`` on the outline's vertices matched to their images
+    (exact correspondences, as the simulator knows them). Limitation: from a real mask the
+    correspondences must be recovered (e.g. ``cv2.approxPolyDP`` of the contour, matched to
+    the model's corners by order and a unique feature such as the pin bar); a curved outline
+    like the pin's disc has no stable corners, so that pose is far noisier than this one.
+    """
+
+    name: str = "pbvs"
+    gains: tuple[float, ...] = (0.5,) * 6
+    description: str = "pose from solvePnP on the outline, error (t, theta-u)"
+    features: tuple[str, ...] = ("tx", "ty", "tz", "tux", "tuy", "tuz")
+    plane_source: str = field(default="estimated")
+
+    @property
+    def angles(self) -> np.ndarray:
+        """theta-u is not wrapped (its norm is in [0, pi] by construction)."""
+        return np.zeros(6, dtype=bool)
+
+    @staticmethod
+    def estimate_pose(points_xy, object_points, guess=None) -> np.ndarray:
+        """cT_o (4, 4) from normalized image points (V, 2) of object points (V, 3) (solvePnP)."""
+        import cv2
+
+        img = np.ascontiguousarray(np.asarray(points_xy, dtype=np.float64).reshape(-1, 1, 2))
+        obj = np.ascontiguousarray(np.asarray(object_points, dtype=np.float64).reshape(-1, 1, 3))
+        if img.shape[0] != obj.shape[0] or img.shape[0] < 4:
+            raise InputError("solvePnP needs >= 4 matched image and object points")
+        if not (np.all(np.isfinite(img)) and np.all(np.isfinite(obj))):
+            raise InputError("points contain NaN or inf")
+        K = np.eye(3)
+        if guess is not None:
+            rvec0, _ = cv2.Rodrigues(np.asarray(guess, float)[:3, :3])
+            tvec0 = np.asarray(guess, float)[:3, 3].reshape(3, 1).copy()
+            ok, rvec, tvec = cv2.solvePnP(
+                obj, img, K, None, rvec0, tvec0, True, cv2.SOLVEPNP_ITERATIVE
+            )
+        else:
+            ok, rvec, tvec = cv2.solvePnP(obj, img, K, None, flags=cv2.SOLVEPNP_ITERATIVE)
+        if not ok:
+            raise InputError("solvePnP failed")
+        T = np.eye(4)
+        T[:3, :3] = cv2.Rodrigues(rvec)[0]
+        T[:3, 3] = tvec.ravel()
+        return T
+
+    def reference(self, T_cam_target_desired) -> Reference:
+        """The desired target pose in the camera, c*T_o (from the desired view or known)."""
+        T = np.asarray(T_cam_target_desired, dtype=float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise InputError("the desired pose must be a finite 4x4 transform")
+        return Reference(np.zeros(6), np.eye(6), plane_from_pose(T), T_cam_target=T.copy())
+
+    def from_pose(self, T_cam_target, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
+        """s and L from a target pose cT_o (estimated or exact)."""
+        Tcs_c = ref.T_cam_target @ invert(np.asarray(T_cam_target, dtype=float))
+        R = Tcs_c[:3, :3]
+        tu = rotation_log(R)
+        L = np.zeros((6, 6))
+        L[:3, :3] = R
+        L[3:, 3:] = theta_u_interaction(tu)
+        return np.concatenate([Tcs_c[:3, 3], tu]), L
+
+    def measure(self, points_xy, ref: Reference, object_points, guess=None):
+        """s and L from the outline's image points (normalized) and its model points."""
+        T = self.estimate_pose(points_xy, object_points, guess)
+        return self.from_pose(T, ref)
+
+
+_TAHRI_CHAUMETTE_GAINS = (0.5,) * 6
+
+FEATURE_SETS: dict[str, MomentFeatureSet | PBVSFeatureSet] = {
+    "liu": MomentFeatureSet(
+        "liu",
+        ("xg", "yg", "a", "sx_liu", "sy_liu", "alpha"),
+        LIU_GAINS,
+        description="thesis 5.6 comparison method (Liu et al. 2009 sx, sy)",
+    ),
+    "tahri": MomentFeatureSet(
+        "tahri",
+        ("xn", "yn", "an", "c1", "c2", "alpha"),
+        _TAHRI_CHAUMETTE_GAINS,
+        description="Tahri & Chaumette 2005 normalized centroid/area, invariant ratios c1, c2",
+    ),
+    "chaumette": MomentFeatureSet(
+        "chaumette",
+        ("xg", "yg", "a", "px", "py", "alpha"),
+        _TAHRI_CHAUMETTE_GAINS,
+        description="Chaumette 2004 centroid, area, px, py, alpha",
+    ),
+    "pbvs": PBVSFeatureSet(),
+}
+
+
+def get_feature_set(name: str, plane_source: str | None = None):
+    """The registered feature set ``name``, optionally with another ``plane_source``."""
+    try:
+        fs = FEATURE_SETS[name]
+    except KeyError:
+        raise InputError(
+            f"unknown feature set {name!r}; known sets: {', '.join(FEATURE_SETS)}"
+        ) from None
+    if plane_source is not None and isinstance(fs, MomentFeatureSet):
+        fs = fs.with_plane_source(plane_source)
+    return fs

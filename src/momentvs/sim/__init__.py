@@ -1,0 +1,8 @@
+"""Simulation of the lab set-up: planar targets, the renderer and exact ground truth (thesis 3.2).
+
+The renderer lives in :mod:`momentvs.sim.render` (imported on demand: it needs OpenCV).
+"""
+
+from .targets import DEFAULT_TARGET, Target, available_targets, load_target, segmentation_range
+
+__all__ = ["DEFAULT_TARGET", "Target", "available_targets", "load_target", "segmentation_range"]

@@ -1,0 +1,587 @@
+"""RGB frames of a planar target seen by a pinhole camera, and their exact moments (thesis 3.2).
+
+The thesis renders the lab scene with RoboDK (Fig. 3.3) and processes the frames with the
+pipeline of Section 3.1.5. This module replaces RoboDK with a small, exact renderer of the one
+thing that matters: a planar silhouette on a plate lying on a table.
+
+* A plane maps to a plane under perspective, so the outline vertices are projected exactly
+  (``x = X/Z, y = Y/Z``, eq. 2.8) and the image of the silhouette is the polygon through them.
+* The silhouette is rasterized with *exact* area coverage: each pixel's value is the fraction
+  of its square inside the projected polygon (signed-area accumulation along rows), and the
+  colour is the linear blend of plate and silhouette colours. Thresholding at half coverage (the
+  midpoint RGB range of :func:`~momentvs.sim.targets.segmentation_range`) then gives the mask
+  whose moments converge to those of the polygon.
+* Only the plate's bounding box is redrawn; the table background is cached, and the realistic
+  profile's noise comes from precomputed tiles.
+* :func:`exact_moments` gives the ground truth, no pixels: Green's theorem on the projected
+  outline (:func:`~momentvs.moments.polygon_moments`) and the plane (A, B, C) of eq. 2.29.
+
+Frames are RGB ``uint8`` arrays of shape ``(H, W, 3)``. Pixel ``(u, v)`` covers the square
+``[u - 1/2, u + 1/2] x [v - 1/2, v + 1/2]`` (pixel centres on integers, as OpenCV).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from ..camera import Intrinsics, camera_preset, plane_coefficients
+from ..errors import InputError
+from ..geometry import invert, pose_from_thesis, pose_to_matrix
+from ..moments import Moments, polygon_moments
+from .targets import Target, load_target
+
+__all__ = [
+    "DEFAULT_TABLE_COLOUR",
+    "DEFAULT_TARGET_POSE",
+    "DESIRED_POSE_MM_DEG",
+    "PROFILES",
+    "ExactView",
+    "Profile",
+    "Renderer",
+    "camera_from_target",
+    "coverage",
+    "desired_camera_pose",
+    "exact_moments",
+    "project_outline",
+    "render_frame",
+    "with_profile",
+]
+
+#: Target frame in the robot base frame: on the table, 307.5 mm in front of the base, z up.
+DEFAULT_TARGET_POSE = pose_to_matrix(0.3075, 0.0, 0.0, 0.0, 0.0, 0.0)
+#: The thesis' desired camera pose (x, y, z mm; rx, ry, rz deg), looking straight down.
+DESIRED_POSE_MM_DEG = (307.5, 0.0, 300.0, 180.0, 0.0, 0.0)
+DEFAULT_TABLE_COLOUR = (70, 72, 78)
+_NEAR = 1e-3  # metres: geometry closer to the camera plane than this is clipped / rejected
+
+
+def desired_camera_pose() -> np.ndarray:
+    """Camera pose in the base frame at the thesis' desired pose (SI 4x4)."""
+    return pose_from_thesis(*DESIRED_POSE_MM_DEG)
+
+
+def _check_transform(T, what: str) -> np.ndarray:
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InputError(f"{what} must be a finite 4x4 transform, got shape {T.shape}")
+    R = T[:3, :3]
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if abs(det - 1.0) > 1e-6 or np.abs(R @ R.T - np.eye(3)).max() > 1e-6:
+        raise InputError(f"{what} must hold a rotation matrix in its upper-left 3x3 block")
+    return T
+
+
+def camera_from_target(T_base_cam, T_base_target=None) -> np.ndarray:
+    """T_cam_target = inv(T_base_cam) @ T_base_target (default target pose on the table)."""
+    T_base_cam = _check_transform(T_base_cam, "camera pose")
+    T_bt = DEFAULT_TARGET_POSE if T_base_target is None else T_base_target
+    T_bt = _check_transform(T_bt, "target pose")
+    return invert(T_base_cam) @ T_bt
+
+
+def _resolve_target(target) -> Target:
+    return target if isinstance(target, Target) else load_target(target)
+
+
+def _resolve_intrinsics(intrinsics) -> Intrinsics:
+    if isinstance(intrinsics, Intrinsics):
+        if intrinsics.width is None or intrinsics.height is None:
+            raise InputError("rendering needs intrinsics with width and height")
+        return intrinsics
+    if isinstance(intrinsics, str):
+        return camera_preset(intrinsics)
+    raise InputError("intrinsics must be an Intrinsics instance or a preset name")
+
+
+def project_outline(T_cam_target, target) -> np.ndarray:
+    """The silhouette's vertices in normalized image coordinates (V, 2), exactly (eq. 2.8).
+
+    Raises InputError if any vertex lies behind (or within 1 mm of) the camera plane.
+    """
+    T = _check_transform(T_cam_target, "T_cam_target")
+    target = _resolve_target(target)
+    pts = target.outline_points() @ T[:3, :3].T + T[:3, 3]
+    if np.any(pts[:, 2] <= _NEAR):
+        raise InputError("the target is behind the camera (or crosses its plane): cannot render")
+    return pts[:, :2] / pts[:, 2:3]
+
+
+class ExactView(NamedTuple):
+    """Ground truth of a view: moments of the projected outline and the plane (A, B, C)."""
+
+    moments: Moments
+    plane: np.ndarray
+
+
+def exact_moments(T_cam_target, target="pin", order: int = 5) -> ExactView:
+    """Exact moments of the projected silhouette and its plane, no pixels (eqs. 2.15-2.16, 2.29).
+
+    Parameters
+    ----------
+    T_cam_target : (4, 4)
+        Target frame in the camera frame (SI).
+    target : Target or str
+    order : int
+        Highest moment order.
+
+    Returns
+    -------
+    ExactView
+        ``moments`` by Green's theorem on the projected outline (normalized coordinates) and
+        ``plane`` = (A, B, C) with 1/Z = A x + B y + C in the camera frame.
+    """
+    target = _resolve_target(target)
+    T = _check_transform(T_cam_target, "T_cam_target")
+    xy = project_outline(T, target)
+    moments = polygon_moments(xy, order=order, check=True)
+    plane = plane_coefficients(T[:3, 2], T[:3, 3])
+    return ExactView(moments, plane)
+
+
+# ---------------------------------------------------------------------------------------------
+# Exact-coverage rasterization
+
+
+def coverage(uv, box: tuple[int, int, int, int]) -> np.ndarray:
+    """Exact area coverage of the pixels of ``box`` by the polygon ``uv`` (pixel coordinates).
+
+    Parameters
+    ----------
+    uv : array (V, 2)
+        Simple polygon, pixel coordinates (pixel centres on integers), either orientation.
+    box : (u0, v0, u1, v1)
+        Pixel columns u0..u1-1 and rows v0..v1-1 to rasterize.
+
+    Returns
+    -------
+    ndarray (v1 - v0, u1 - u0), float64 in [0, 1]
+        The fraction of each pixel's unit square inside the polygon. Every edge is cut at the
+        pixel grid lines; each piece inside a cell adds its height times the covered fraction of
+        the cell to an accumulation buffer whose running sum along the row is the coverage (the
+        signed-area scheme of font rasterizers, vectorized over edge pieces).
+    """
+    u0, v0, u1, v1 = box
+    if u1 <= u0 or v1 <= v0:
+        return np.zeros((max(v1 - v0, 0), max(u1 - u0, 0)))
+    cov = np.abs(_coverage_sums(uv, box))
+    return np.minimum(cov, 1.0, out=cov)
+
+
+def _pieces(uv, box):
+    """Cut the polygon's edges at the pixel grid lines inside ``box``.
+
+    Returns, for every piece inside a cell of the box's rows, its row, column (clamped to 0 for
+    pieces left of the box), signed height ``dy`` and mean x offset ``fx`` within its cell.
+    """
+    u0, v0, u1, v1 = box
+    w, h = u1 - u0, v1 - v0
+    p = np.asarray(uv, dtype=float) + (0.5 - u0, 0.5 - v0)  # cell (c, r) covers [c, c+1)
+    n = len(p)
+    q = np.concatenate([p[1:], p[:1]])
+    d = q - p
+    # crossings of the grid lines x = k (k = 0..w) and y = k (k = 0..h) strictly inside edges
+    pt, dt = p.T.ravel(), d.T.ravel()  # index axis * n + edge
+    lo = np.minimum(p, q).T.ravel()
+    hi = np.maximum(p, q).T.ravel()
+    size = np.repeat([w, h], n)
+    k_lo = np.maximum(np.floor(lo) + 1.0, 0.0)
+    k_hi = np.minimum(np.ceil(hi) - 1.0, size)
+    counts = np.maximum(k_hi - k_lo + 1.0, 0.0).astype(np.int64)
+    ends = np.cumsum(counts)
+    total = int(ends[-1])
+    which = np.repeat(np.arange(2 * n), counts)
+    k = k_lo[which] + (np.arange(total) - (ends - counts)[which])
+    t_cross = (k - pt[which]) / dt[which]
+    edge = np.arange(n) * 2.0
+    key = np.sort(np.concatenate([edge, edge + 1.0, (which % n) * 2.0 + t_cross]))
+    e = (key * 0.5).astype(np.int64)  # per edge, its split parameters in increasing order
+    t = key - 2.0 * e
+    i = np.flatnonzero(e[1:] == e[:-1])
+    ta, tb = t[i], t[i + 1]
+    g = np.concatenate([p, d], axis=1)[e[i]]
+    tm = 0.5 * (ta + tb)
+    mx = g[:, 0] + tm * g[:, 2]
+    my = g[:, 1] + tm * g[:, 3]
+    dy = (tb - ta) * g[:, 3]
+    row = (my + 1.0).astype(np.int64) - 1  # floor for my > -1; below that, negative anyway
+    col = (mx + 1.0).astype(np.int64) - 1
+    keep = (row >= 0) & (row < h) & (col < w)
+    row, col, dy, mx = row[keep], col[keep], dy[keep], mx[keep]
+    left = col < 0  # pieces left of the box cover whole rows of it
+    fx = np.where(left, 0.0, mx - col)
+    col = np.maximum(col, 0)
+    return row, col, dy, fx
+
+
+def _coverage_sums(uv, box, depth=cv2.CV_64F) -> np.ndarray:
+    """Signed coverage of ``box`` as a view (h, w) into a 2-D prefix sum (``cv2.integral``).
+
+    Each piece adds ``dy (1 - fx)`` to its cell and ``dy fx`` to the next cell of its row; the
+    coverage is the running sum along the row. Entering every value once more, negated, in the
+    row below turns that row-wise running sum into a 2-D prefix sum, which OpenCV computes in
+    one vectorized pass.
+    """
+    u0, v0, u1, v1 = box
+    w, h = u1 - u0, v1 - v0
+    row, col, dy, fx = _pieces(uv, box)
+    stride = w + 1
+    k = row * stride + col
+    a = dy * (1.0 - fx)
+    b = dy * fx
+    keys = np.concatenate([k, k + 1, k + stride, k + stride + 1])
+    vals = np.concatenate([a, b, -a, -b])
+    acc = np.bincount(keys, weights=vals, minlength=(h + 1) * stride)
+    acc = acc.astype(np.float64 if depth == cv2.CV_64F else np.float32, copy=False)
+    prefix = cv2.integral(acc.reshape(h + 1, stride), sdepth=depth)
+    return prefix[1 : h + 1, 1 : w + 1]
+
+
+def _coverage8(uv, box) -> np.ndarray:
+    """Coverage of ``box`` as uint8 0..255 (rounded, saturated; float32 sums suffice)."""
+    return cv2.convertScaleAbs(_coverage_sums(uv, box, cv2.CV_32F), alpha=255.0)
+
+
+def _clip_near(pts: np.ndarray) -> np.ndarray:
+    """Clip a convex-or-not polygon (P, 3) in the camera frame to Z >= near (Sutherland-Hodgman)."""
+    out = []
+    n = len(pts)
+    for i in range(n):
+        a, b = pts[i], pts[(i + 1) % n]
+        ina, inb = a[2] >= _NEAR, b[2] >= _NEAR
+        if ina:
+            out.append(a)
+        if ina != inb:
+            s = (_NEAR - a[2]) / (b[2] - a[2])
+            out.append(a + s * (b - a))
+    return np.array(out) if out else np.zeros((0, 3))
+
+
+def _box(uv: np.ndarray, width: int, height: int, pad: int) -> tuple[int, int, int, int]:
+    lo = np.floor(uv.min(axis=0) + 0.5).astype(int) - pad
+    hi = np.floor(uv.max(axis=0) + 0.5).astype(int) + 1 + pad
+    return (
+        int(max(lo[0], 0)),
+        int(max(lo[1], 0)),
+        int(min(hi[0], width)),
+        int(min(hi[1], height)),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Profiles and the renderer
+
+
+@dataclass(frozen=True)
+class Profile:
+    """How far a rendered frame departs from the ideal one (all zero: ``clean``).
+
+    Attributes
+    ----------
+    gradient : float
+        Peak relative change of a linear lighting gradient across the frame.
+    vignette : float
+        Relative darkening at the frame corners.
+    colour_jitter : float
+        Standard deviation (levels) of a per-frame offset of each colour channel.
+    noise_sigma : float
+        Standard deviation (levels) of Gaussian sensor noise, per pixel and channel.
+    blur_sigma : float
+        Gaussian blur of the target region (pixels); 0 for none.
+    jitter_m, jitter_rad : float
+        Standard deviation of a per-frame pose perturbation (translation, rotation).
+    """
+
+    name: str = "custom"
+    gradient: float = 0.0
+    vignette: float = 0.0
+    colour_jitter: float = 0.0
+    noise_sigma: float = 0.0
+    blur_sigma: float = 0.0
+    jitter_m: float = 0.0
+    jitter_rad: float = 0.0
+
+
+PROFILES: dict[str, Profile] = {
+    "clean": Profile("clean"),
+    "realistic": Profile(
+        "realistic",
+        gradient=0.08,
+        vignette=0.06,
+        colour_jitter=3.0,
+        noise_sigma=2.5,
+        blur_sigma=0.6,
+        jitter_m=0.0001,
+        jitter_rad=np.radians(0.03),
+    ),
+}
+
+
+def _resolve_profile(profile) -> Profile:
+    if isinstance(profile, Profile):
+        return profile
+    try:
+        return PROFILES[str(profile)]
+    except KeyError:
+        raise InputError(
+            f"unknown profile {profile!r}; known profiles: {', '.join(PROFILES)}"
+        ) from None
+
+
+class Renderer:
+    """Renders RGB frames of one target on its plate on a table (thesis 3.2, Fig. 3.3).
+
+    Parameters
+    ----------
+    target : Target or str
+        A :class:`~momentvs.sim.targets.Target` or a name/path for :func:`load_target`.
+    intrinsics : Intrinsics or str
+        Camera (with ``width`` and ``height``) or a preset name, e.g. ``"d415-640x480"``.
+    profile : "clean", "realistic" or Profile
+    seed : int, optional
+        Seeds the profile's random effects; the sequence of frames is reproducible.
+    table_colour : (r, g, b)
+
+    Notes
+    -----
+    Pose jitter, colour jitter and sensor noise are drawn anew for every frame from the
+    renderer's generator (so :func:`exact_moments` describes the un-jittered pose). The table
+    is uniform, so the cached background is one array; in the realistic profile it is shaded
+    and noisy (a few cached noisy copies), and the redrawn region (the plate's bounding box)
+    is blurred, shaded and gets fresh noise from a precomputed tile at a random offset.
+    """
+
+    def __init__(
+        self,
+        target="pin",
+        intrinsics="d415-640x480",
+        profile="clean",
+        seed: int | None = None,
+        table_colour=DEFAULT_TABLE_COLOUR,
+    ):
+        self.target = _resolve_target(target)
+        self.intrinsics = _resolve_intrinsics(intrinsics)
+        self.profile = _resolve_profile(profile)
+        self.rng = np.random.default_rng(seed)
+        self.table_colour = tuple(int(c) for c in table_colour)
+        w, h = self.intrinsics.width, self.intrinsics.height
+        self.shape = (h, w, 3)
+        pr = self.profile
+        self._realistic = any(
+            (pr.gradient, pr.vignette, pr.colour_jitter, pr.noise_sigma, pr.blur_sigma)
+        )
+        if pr.gradient or pr.vignette:
+            uu = (np.arange(w) - w / 2) / w
+            vv = (np.arange(h) - h / 2) / h
+            direction = self.rng.uniform(0, 2 * np.pi)
+            g = (
+                pr.gradient
+                * 2
+                * (np.cos(direction) * uu[None, :] + np.sin(direction) * vv[:, None])
+            )
+            r2 = (uu[None, :] ** 2 + vv[:, None] ** 2) / 0.5
+            gain = 1.0 + g - pr.vignette * r2
+            self._gain = np.repeat(gain[:, :, None], 3, axis=2).astype(np.float32)
+        else:
+            self._gain = None
+        base = np.empty(self.shape, np.uint8)
+        base[:] = self.table_colour
+        if self._gain is not None:
+            self._gain8 = np.rint(self._gain * 128.0).clip(0, 255).astype(np.uint8)
+            base = cv2.multiply(base, self._gain8, scale=1.0 / 128.0)
+        if pr.noise_sigma:
+            pad = 64
+            noise = np.rint(self.rng.normal(0, pr.noise_sigma, (h + pad, w + pad, 3)))
+            noise = noise.clip(-255, 255)
+            self._noise_pos = np.maximum(noise, 0).astype(np.uint8)
+            self._noise_neg = np.maximum(-noise, 0).astype(np.uint8)
+            self._backgrounds = []
+            for _ in range(4):
+                bg = base.copy()
+                self._add_noise(bg, 0, 0)
+                self._backgrounds.append(bg)
+        else:
+            self._noise_pos = None
+            self._backgrounds = [base]
+        self._lut_cache: dict = {}
+
+    def _add_noise(self, region: np.ndarray, v0: int, u0: int) -> None:
+        """Add signed noise from the precomputed tile at a random offset, in place, saturated."""
+        h, w = region.shape[:2]
+        pad = self._noise_pos.shape[0] - self.shape[0]
+        dv, du = (int(x) for x in self.rng.integers(0, pad, 2))
+        sl = (slice(v0 + dv, v0 + dv + h), slice(u0 + du, u0 + du + w))
+        cv2.add(region, self._noise_pos[sl], dst=region)
+        cv2.subtract(region, self._noise_neg[sl], dst=region)
+
+    def _lut(self, colour_a, colour_b) -> np.ndarray:
+        key = (colour_a, colour_b)
+        lut = self._lut_cache.get(key)
+        if lut is None:
+            k = np.arange(256)[:, None] / 255.0
+            a = np.asarray(colour_a, float)
+            b = np.asarray(colour_b, float)
+            lut = np.rint(a + k * (b - a)).clip(0, 255).astype(np.uint8).reshape(1, 256, 3)
+            if len(self._lut_cache) > 64:
+                self._lut_cache.clear()
+            self._lut_cache[key] = lut
+        return lut
+
+    def _jitter(self, T: np.ndarray) -> np.ndarray:
+        pr = self.profile
+        if not (pr.jitter_m or pr.jitter_rad):
+            return T
+        rvec = self.rng.normal(0, pr.jitter_rad, 3)
+        tvec = self.rng.normal(0, pr.jitter_m, 3)
+        J = np.eye(4)
+        J[:3, :3] = cv2.Rodrigues(rvec)[0]
+        J[:3, 3] = tvec
+        return T @ J
+
+    def render(
+        self,
+        T_cam_target=None,
+        *,
+        camera_pose=None,
+        target_pose=None,
+        out: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Render one RGB frame (H, W, 3) uint8.
+
+        Give either ``T_cam_target`` (target frame in the camera frame) or ``camera_pose``
+        (camera in the base frame, SI 4x4) with ``target_pose`` (target in the base frame,
+        default :data:`DEFAULT_TARGET_POSE`). ``out`` reuses a frame buffer.
+
+        Raises InputError if the silhouette is behind the camera. The plate is clipped at the
+        camera plane; a target outside the field of view gives a frame of plate and table.
+        """
+        if T_cam_target is None:
+            if camera_pose is None:
+                raise InputError("give T_cam_target or camera_pose")
+            T = camera_from_target(camera_pose, target_pose)
+        else:
+            if camera_pose is not None or target_pose is not None:
+                raise InputError("give T_cam_target or camera_pose/target_pose, not both")
+            T = _check_transform(T_cam_target, "T_cam_target")
+        T = self._jitter(T)
+        K = self.intrinsics
+        h, w = self.shape[:2]
+        pr = self.profile
+        if out is None:
+            out = np.empty(self.shape, np.uint8)
+        elif out.shape != self.shape or out.dtype != np.uint8:
+            raise InputError(f"out must be a uint8 array of shape {self.shape}")
+        background = self._backgrounds[int(self.rng.integers(len(self._backgrounds)))]
+        np.copyto(out, background)
+
+        R, t = T[:3, :3], T[:3, 3]
+        pts = self.target.outline_points() @ R.T + t
+        if np.any(pts[:, 2] <= _NEAR):
+            raise InputError(
+                "the target is behind the camera (or crosses its plane): cannot render"
+            )
+        f, c = (K.fx, K.fy), (K.cx, K.cy)
+        uv = pts[:, :2] / pts[:, 2:] * f + c
+        plate3 = self.target.plate_points() @ R.T + t
+        if plate3[:, 2].min() < _NEAR:
+            plate3 = _clip_near(plate3)
+        if pr.colour_jitter:
+            dc = self.rng.normal(0, pr.colour_jitter, 3)
+            colour = tuple(
+                int(c) for c in np.clip(np.rint(np.array(self.target.colour) + dc), 0, 255)
+            )
+            plate = np.clip(np.rint(np.array(self.target.plate_colour) + dc), 0, 255)
+            plate_colour = tuple(int(c) for c in plate)
+        else:
+            colour, plate_colour = self.target.colour, self.target.plate_colour
+        # a plane has two sides: a target seen from below the table is drawn as well
+        if len(plate3) < 3:
+            return out
+        puv = plate3[:, :2] / plate3[:, 2:] * f + c
+        blur_pad = int(np.ceil(3 * pr.blur_sigma)) + 1 if pr.blur_sigma else 0
+        pbox = _box(np.clip(puv, -1.0, [w, h]), w, h, 1 + blur_pad)
+        if pbox[2] <= pbox[0] or pbox[3] <= pbox[1]:
+            return out
+        # plate: OpenCV's polygon fill (its edge is not measured; anti-aliased when realistic)
+        guard = 4.0 * max(w, h)
+        puv_fill = puv
+        if np.any(np.abs(puv) > guard):
+            puv_fill = _clip_box(puv, -guard, guard)
+        if len(puv_fill) >= 3:
+            fill_pts = np.rint(puv_fill * 4).astype(np.int32)
+            line = cv2.LINE_AA if self._realistic else cv2.LINE_8
+            cv2.fillPoly(out, [fill_pts], plate_colour, line, shift=2)
+        # silhouette: exact coverage, blended linearly between plate and silhouette colours
+        tbox = _box(uv, w, h, 1)
+        if tbox[2] > tbox[0] and tbox[3] > tbox[1]:
+            cov8 = _coverage8(uv, tbox)
+            region = out[tbox[1] : tbox[3], tbox[0] : tbox[2]]
+            lut = self._lut(plate_colour, colour)
+            blended = cv2.LUT(cv2.cvtColor(cov8, cv2.COLOR_GRAY2RGB), lut)
+            cv2.copyTo(blended, cov8, region)
+        if self._realistic:
+            self._degrade(out, pbox)
+        return out
+
+    def _degrade(self, out: np.ndarray, box) -> None:
+        """Lighting, blur and sensor noise on the redrawn region (the rest is cached)."""
+        u0, v0, u1, v1 = box
+        pr = self.profile
+        region = out[v0:v1, u0:u1]
+        if pr.blur_sigma:
+            cv2.GaussianBlur(region, (0, 0), pr.blur_sigma, dst=region)
+        if self._gain is not None:
+            cv2.multiply(region, self._gain8[v0:v1, u0:u1], dst=region, scale=1.0 / 128.0)
+        if self._noise_pos is not None:
+            self._add_noise(region, v0, u0)
+
+    def render_pose_mm_deg(self, x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg, **kw) -> np.ndarray:
+        """Render with the camera at a thesis-style pose (mm, degrees) in the base frame."""
+        return self.render(
+            camera_pose=pose_from_thesis(x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg), **kw
+        )
+
+
+def _clip_box(poly: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Clip a 2-D polygon to the square [lo, hi]^2 (Sutherland-Hodgman, four half-planes)."""
+    for axis in (0, 1):
+        for bound, sign in ((lo, 1.0), (hi, -1.0)):
+            res = []
+            n = len(poly)
+            for i in range(n):
+                a, b = poly[i], poly[(i + 1) % n]
+                ina = sign * (a[axis] - bound) >= 0
+                inb = sign * (b[axis] - bound) >= 0
+                if ina:
+                    res.append(a)
+                if ina != inb:
+                    s = (bound - a[axis]) / (b[axis] - a[axis])
+                    res.append(a + s * (b - a))
+            poly = np.array(res) if res else np.zeros((0, 2))
+            if len(poly) == 0:
+                return poly
+    return poly
+
+
+def render_frame(
+    T_cam_target=None,
+    target="pin",
+    intrinsics="d415-640x480",
+    profile="clean",
+    seed: int | None = None,
+    *,
+    camera_pose=None,
+    target_pose=None,
+) -> np.ndarray:
+    """One-shot :meth:`Renderer.render` (builds the renderer; keep one for many frames)."""
+    r = Renderer(target, intrinsics, profile, seed)
+    return r.render(T_cam_target, camera_pose=camera_pose, target_pose=target_pose)
+
+
+def with_profile(profile: Profile, **changes) -> Profile:
+    """A copy of ``profile`` with some fields changed, e.g. ``with_profile(p, blur_sigma=0)``."""
+    return replace(profile, **changes)

@@ -1,0 +1,355 @@
+"""The image pipeline of thesis 3.1.5: RGB frame -> binary mask -> image moments, with validity.
+
+Steps (thesis 3.1.5, Fig. 3.2), all in OpenCV:
+
+1. segmentation by an RGB range (``cv2.inRange``, 3.1.1);
+2. erosion and 3. dilation with a 3x3 structuring element (an opening, 3.1.2);
+4. grayscale: the mean of R, G and B (3.1.3) of the segmented colour image;
+5. threshold g = f > T (eq. 3.1, 3.1.4), the binary mask;
+6. moments of the mask in normalized image coordinates (:func:`~momentvs.moments.mask_moments`
+   with ``pixel="area"``: each pixel is the square it covers), about the image centre - the
+   principal point - rather than the image corner (the thesis' Taylor shift of step 6).
+
+A frame is valid (thesis 3.4) when exactly one contour is larger than ``min_area_px`` (500) and
+its bounding box is at least ``border_margin_px`` (10) from every image border; otherwise the
+result carries a :class:`Verdict` saying why and no moments - :meth:`ImagePipeline.process`
+never raises for a frame's content, only for a wrong array (dtype, shape).
+
+Only the pixels near the target are processed after segmentation: the mask's bounding box (plus
+two pixels, which keeps the opening exact), and in tracking mode only a region of interest
+around the last detection is segmented at all. Tracking falls back to the full frame whenever
+the ROI result is not valid or in-range pixels come near the ROI's edge, so a tracked result
+equals the full-frame one (to floating-point rounding in the moments); a second blob that
+appears wholly outside the ROI is seen at the next full-frame pass (``full_frame_every``).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .camera import Intrinsics, camera_preset
+from .errors import InputError
+from .moments import Moments, mask_moments
+
+__all__ = ["ImagePipeline", "PipelineConfig", "Verdict", "VisionResult"]
+
+_PAD = 2  # pixels around the in-range pixels that keep erosion + dilation (3x3) exact
+
+
+class Verdict(enum.Enum):
+    """Why a frame is (not) usable (thesis 3.4)."""
+
+    OK = "ok"
+    TARGET_LOST = "target_lost"  # no contour above the minimum area
+    SEVERAL_BLOBS = "several_blobs"  # more than one contour above the minimum area
+    AT_BORDER = "at_border"  # the bounding box is closer to a border than the margin
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Parameters of the pipeline (thesis 3.1.5 and 3.4).
+
+    Attributes
+    ----------
+    lower, upper : (r, g, b)
+        RGB range of the target colour (inclusive), step 1. The default suits the shipped
+        ``pin`` target (red on a white plate); :meth:`for_target` takes a target's range.
+    kernel_size : int
+        Side of the square structuring element of erosion and dilation (3 in the thesis).
+    gray_threshold : int
+        T of eq. 3.1 on the grey (mean RGB) image of the segmented frame; pixels with grey
+        value > T are kept. When the mean of ``lower`` exceeds T, steps 4-5 cannot remove a
+        pixel (the opening lies inside the segmentation) and are skipped.
+    min_area_px : float
+        A contour counts as the target when its area exceeds this (500 px in the thesis).
+    border_margin_px : int
+        Smallest allowed distance of the bounding box from the image borders (10 px).
+    order : int
+        Highest moment order.
+    pixel : "area" or "point"
+        Pixel model of :func:`~momentvs.moments.mask_moments`.
+    tracking : bool
+        Process a region of interest around the last detection.
+    roi_margin_px : int
+        ROI = last bounding box grown by ``max(roi_margin_px, roi_margin_frac * size)``.
+    roi_margin_frac : float
+    roi_edge_px : int
+        Fall back to the full frame when in-range pixels come this close to an ROI edge that
+        is not an image border.
+    full_frame_every : int
+        In tracking mode, process the full frame every N frames anyway (0: never).
+    """
+
+    lower: tuple[int, int, int] = (140, 15, 17)
+    upper: tuple[int, int, int] = (255, 132, 132)
+    kernel_size: int = 3
+    gray_threshold: int = 0
+    min_area_px: float = 500.0
+    border_margin_px: int = 10
+    order: int = 5
+    pixel: str = "area"
+    tracking: bool = True
+    roi_margin_px: int = 16
+    roi_margin_frac: float = 0.15
+    roi_edge_px: int = 3
+    full_frame_every: int = 0
+
+    def __post_init__(self):
+        for name in ("lower", "upper"):
+            v = getattr(self, name)
+            if len(v) != 3 or not all(0 <= int(c) <= 255 for c in v):
+                raise InputError(f"{name} must be three values in 0..255, got {v!r}")
+        if any(int(a) > int(b) for a, b in zip(self.lower, self.upper, strict=True)):
+            raise InputError(f"lower {self.lower} exceeds upper {self.upper}")
+        if self.kernel_size < 1:
+            raise InputError(f"kernel_size must be >= 1, got {self.kernel_size}")
+        if not 0 <= self.gray_threshold < 255:
+            raise InputError(f"gray_threshold must be in 0..254, got {self.gray_threshold}")
+        if self.pixel not in ("area", "point"):
+            raise InputError(f"pixel must be 'area' or 'point', got {self.pixel!r}")
+        if self.min_area_px < 0 or self.border_margin_px < 0 or self.roi_edge_px < 0:
+            raise InputError("min_area_px, border_margin_px and roi_edge_px must be >= 0")
+
+    @classmethod
+    def for_target(cls, target, **changes) -> PipelineConfig:
+        """A configuration with the RGB range of a :class:`~momentvs.sim.targets.Target`."""
+        from .sim.targets import load_target
+
+        t = load_target(target)
+        return cls(lower=t.seg_lower, upper=t.seg_upper, **changes)
+
+
+@dataclass(frozen=True, eq=False)
+class VisionResult:
+    """What the pipeline found in one frame.
+
+    ``valid`` is True only for :attr:`Verdict.OK`; then ``moments`` holds the moments of the
+    target's mask in normalized coordinates, otherwise None. ``bbox`` = (u, v, w, h) of the
+    largest contour in full-frame pixels (None if there is none), ``area_px`` its contour area,
+    ``n_blobs`` the number of contours above the minimum area, ``roi`` = (u0, v0, u1, v1) the
+    region that was segmented, ``tracked`` whether that was a tracking ROI.
+    """
+
+    reason: Verdict
+    moments: Moments | None
+    bbox: tuple[int, int, int, int] | None
+    area_px: float
+    n_blobs: int
+    roi: tuple[int, int, int, int]
+    tracked: bool
+    frame_shape: tuple[int, int]
+    _mask: np.ndarray | None = field(default=None, repr=False, compare=False)
+    _mask_origin: tuple[int, int] = field(default=(0, 0), repr=False, compare=False)
+
+    @property
+    def valid(self) -> bool:
+        return self.reason is Verdict.OK
+
+    @property
+    def mask(self) -> np.ndarray:
+        """The binary mask of the target (bool, full frame), empty unless valid."""
+        full = np.zeros(self.frame_shape, dtype=bool)
+        if self._mask is not None:
+            u, v = self._mask_origin
+            h, w = self._mask.shape
+            full[v : v + h, u : u + w] = self._mask > 0
+        return full
+
+
+def _resolve_intrinsics(intrinsics) -> Intrinsics:
+    if isinstance(intrinsics, Intrinsics):
+        return intrinsics
+    if isinstance(intrinsics, str):
+        return camera_preset(intrinsics)
+    raise InputError("intrinsics must be an Intrinsics instance or a camera preset name")
+
+
+class ImagePipeline:
+    """Segmentation -> erosion -> dilation -> grayscale -> threshold -> moments (thesis 3.1.5).
+
+    Parameters
+    ----------
+    config : PipelineConfig, optional
+    intrinsics : Intrinsics or str
+        Camera intrinsics or a preset name; frames must match its ``width`` x ``height`` when
+        those are set.
+
+    Examples
+    --------
+    >>> pipe = ImagePipeline(intrinsics="d415-640x480")          # doctest: +SKIP
+    >>> res = pipe.process(frame)                                 # doctest: +SKIP
+    >>> res.valid, res.reason, res.moments.xg                     # doctest: +SKIP
+    """
+
+    def __init__(self, config: PipelineConfig | None = None, intrinsics="d415-640x480"):
+        self.config = PipelineConfig() if config is None else config
+        if not isinstance(self.config, PipelineConfig):
+            raise InputError("config must be a PipelineConfig")
+        self.intrinsics = _resolve_intrinsics(intrinsics)
+        k = self.config.kernel_size
+        self._kernel = np.ones((k, k), np.uint8)
+        self._pad = max(_PAD, k - 1)
+        self._lower = np.array(self.config.lower, np.uint8)
+        self._upper = np.array(self.config.upper, np.uint8)
+        self._gray = np.full((1, 3), 1.0 / 3.0)
+        # every pixel of the opening passed step 1, so its grey value (rounded mean of R, G, B)
+        # is at least mean(lower): steps 4-5 are then the identity and are skipped
+        self._gray_is_identity = sum(int(c) for c in self.config.lower) >= 3 * (
+            self.config.gray_threshold + 1
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last detection (the next frame is processed in full)."""
+        self._last_bbox: tuple[int, int, int, int] | None = None
+        self._since_full = 0
+
+    # -- checks --------------------------------------------------------------------------------
+
+    def _check(self, rgb) -> np.ndarray:
+        if not isinstance(rgb, np.ndarray):
+            raise InputError(f"frame must be a numpy array, got {type(rgb).__name__}")
+        if rgb.dtype != np.uint8:
+            raise InputError(f"frame must be uint8 RGB, got dtype {rgb.dtype}")
+        if rgb.ndim != 3 or rgb.shape[2] != 3:
+            raise InputError(f"frame must have shape (H, W, 3), got {rgb.shape}")
+        K = self.intrinsics
+        if K.width is not None and K.height is not None:
+            if rgb.shape[:2] != (K.height, K.width):
+                raise InputError(
+                    f"frame is {rgb.shape[1]}x{rgb.shape[0]} but the intrinsics are for "
+                    f"{K.width}x{K.height}"
+                )
+        if rgb.shape[0] == 0 or rgb.shape[1] == 0:
+            raise InputError("frame is empty")
+        if not rgb.flags.c_contiguous:
+            rgb = np.ascontiguousarray(rgb)
+        return rgb
+
+    # -- processing ----------------------------------------------------------------------------
+
+    def process(self, rgb, full_frame: bool = False) -> VisionResult:
+        """Run the pipeline on one RGB uint8 frame (H, W, 3); see the module docstring.
+
+        ``full_frame=True`` ignores the tracking ROI for this frame.
+        """
+        rgb = self._check(rgb)
+        cfg = self.config
+        h, w = rgb.shape[:2]
+        use_roi = (
+            cfg.tracking
+            and not full_frame
+            and self._last_bbox is not None
+            and not (cfg.full_frame_every and self._since_full + 1 >= cfg.full_frame_every)
+        )
+        if use_roi:
+            bu, bv, bw, bh = self._last_bbox
+            grow = int(max(cfg.roi_margin_px, cfg.roi_margin_frac * max(bw, bh)))
+            roi = (
+                max(bu - grow, 0),
+                max(bv - grow, 0),
+                min(bu + bw + grow, w),
+                min(bv + bh + grow, h),
+            )
+            res = self._run(rgb, roi, tracked=True)
+            if res is not None:
+                self._since_full += 1
+                return self._remember(res)
+        res = self._run(rgb, (0, 0, w, h), tracked=False)
+        self._since_full = 0
+        return self._remember(res)
+
+    def _remember(self, res: VisionResult) -> VisionResult:
+        self._last_bbox = res.bbox if res.valid else None
+        return res
+
+    def _run(self, rgb, roi, tracked: bool) -> VisionResult | None:
+        """Segment ``roi`` (u0, v0, u1, v1); None when a tracking ROI cannot be trusted."""
+        cfg = self.config
+        h, w = rgb.shape[:2]
+        u0, v0, u1, v1 = roi
+        seg = cv2.inRange(rgb[v0:v1, u0:u1], self._lower, self._upper)  # step 1
+        bu, bv, bw, bh = cv2.boundingRect(seg)
+        if tracked:
+            e = cfg.roi_edge_px
+            near = (
+                bw == 0
+                or (u0 > 0 and bu < e)
+                or (v0 > 0 and bv < e)
+                or (u1 < w and bu + bw > (u1 - u0) - e)
+                or (v1 < h and bv + bh > (v1 - v0) - e)
+            )
+            if near:
+                return None
+        if bw == 0:
+            return VisionResult(Verdict.TARGET_LOST, None, None, 0.0, 0, roi, tracked, (h, w))
+        p = self._pad
+        a0, b0 = max(bu - p, 0), max(bv - p, 0)
+        a1, b1 = min(bu + bw + p, u1 - u0), min(bv + bh + p, v1 - v0)
+        sub = seg[b0:b1, a0:a1]
+        opened = cv2.dilate(cv2.erode(sub, self._kernel), self._kernel)  # steps 2, 3
+        ou, ov = u0 + a0, v0 + b0  # frame coordinates of the processed block
+        if self._gray_is_identity:
+            binary = opened
+        else:
+            colour = rgb[ov : ov + (b1 - b0), ou : ou + (a1 - a0)]
+            segmented = cv2.bitwise_and(colour, colour, mask=opened)
+            gray = cv2.transform(segmented, self._gray)  # step 4: mean of R, G, B
+            _, binary = cv2.threshold(gray, cfg.gray_threshold, 255, cv2.THRESH_BINARY)  # step 5
+        contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        areas = [cv2.contourArea(c) for c in contours]
+        big = [i for i, a in enumerate(areas) if a > cfg.min_area_px]
+        largest = int(np.argmax(areas)) if areas else -1
+        bbox = None
+        if largest >= 0:
+            cu, cv_, cw, ch = cv2.boundingRect(contours[largest])
+            bbox = (cu + ou, cv_ + ov, cw, ch)
+        area = float(areas[largest]) if largest >= 0 else 0.0
+        n = len(big)
+        if n == 0:
+            verdict = Verdict.TARGET_LOST
+        elif n > 1:
+            verdict = Verdict.SEVERAL_BLOBS
+        else:
+            m = cfg.border_margin_px
+            bu_, bv_, bw_, bh_ = bbox
+            inside = bu_ >= m and bv_ >= m and bu_ + bw_ <= w - m and bv_ + bh_ <= h - m
+            verdict = Verdict.OK if inside else Verdict.AT_BORDER
+        if tracked and verdict is not Verdict.OK:
+            return None  # let the full frame decide
+        if verdict is not Verdict.OK:
+            return VisionResult(verdict, None, bbox, area, n, roi, tracked, (h, w))
+        if len(contours) > 1:  # keep the target only (holes stay holes)
+            only = np.zeros_like(binary)
+            cv2.drawContours(only, contours, big[0], 255, cv2.FILLED)
+            binary = cv2.bitwise_and(binary, only)
+        K = self.intrinsics
+        local = Intrinsics(K.fx, K.fy, K.cx - ou, K.cy - ov)
+        moments = mask_moments(binary, local, order=cfg.order, pixel=cfg.pixel)  # step 6
+        return VisionResult(verdict, moments, bbox, area, n, roi, tracked, (h, w), binary, (ou, ov))
+
+    def stages(self, rgb) -> dict[str, np.ndarray]:
+        """The intermediate images of thesis Fig. 3.2 on the full frame (for inspection).
+
+        Keys: ``original``, ``segmented`` (colour, out-of-range pixels black), ``eroded``,
+        ``dilated``, ``gray``, ``thresholded`` (uint8 0/255).
+        """
+        rgb = self._check(rgb)
+        seg = cv2.inRange(rgb, self._lower, self._upper)
+        eroded = cv2.erode(seg, self._kernel)
+        dilated = cv2.dilate(eroded, self._kernel)
+        segmented = cv2.bitwise_and(rgb, rgb, mask=seg)
+        gray = cv2.transform(cv2.bitwise_and(rgb, rgb, mask=dilated), self._gray)
+        _, binary = cv2.threshold(gray, self.config.gray_threshold, 255, cv2.THRESH_BINARY)
+        return {
+            "original": rgb,
+            "segmented": segmented,
+            "eroded": cv2.bitwise_and(rgb, rgb, mask=eroded),
+            "dilated": cv2.bitwise_and(rgb, rgb, mask=dilated),
+            "gray": gray,
+            "thresholded": binary,
+        }

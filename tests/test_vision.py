@@ -1,0 +1,217 @@
+"""Image pipeline (thesis 3.1.5) and validity (3.4): verdicts, accuracy, tracking, errors."""
+
+import cv2
+import numpy as np
+import pytest
+
+from momentvs.camera import Intrinsics, camera_preset
+from momentvs.errors import InputError
+from momentvs.geometry import pose_from_thesis
+from momentvs.moments import mask_moments
+from momentvs.sim.render import Renderer, camera_from_target, desired_camera_pose, exact_moments
+from momentvs.vision import ImagePipeline, PipelineConfig, Verdict
+
+K = camera_preset("d415-640x480")
+RED = (200, 30, 35)
+WHITE = (235, 235, 230)
+
+
+def _frame(*rects, background=WHITE):
+    """A 640x480 frame of ``background`` with red rectangles (u0, v0, u1, v1) inclusive."""
+    f = np.empty((480, 640, 3), np.uint8)
+    f[:] = background
+    for u0, v0, u1, v1 in rects:
+        cv2.rectangle(f, (u0, v0), (u1, v1), RED, cv2.FILLED)
+    return f
+
+
+@pytest.fixture
+def pipe():
+    return ImagePipeline(PipelineConfig.for_target("pin"), K)
+
+
+def test_clean_frame_is_valid_and_accurate(pipe):
+    T = camera_from_target(desired_camera_pose())
+    res = pipe.process(Renderer("pin", K).render(T))
+    assert res.valid and res.reason is Verdict.OK and res.n_blobs == 1
+    exact = exact_moments(T, "pin").moments
+    assert abs(float(res.moments.m00 / exact.m00) - 1) < 0.005
+    assert abs(float(res.moments.xg - exact.xg)) * K.fx < 0.05
+    assert abs(float(res.moments.yg - exact.yg)) * K.fy < 0.05
+    # the mask is the full-frame target mask, and its moments are the result's
+    mask = res.mask
+    assert mask.shape == (480, 640) and mask.dtype == bool
+    assert np.allclose(mask_moments(mask, K).m, res.moments.m, rtol=1e-9, atol=1e-15)
+
+
+def test_accuracy_over_poses(pipe):
+    r = Renderer("pin", K)
+    rng = np.random.default_rng(5)
+    errs = []
+    for _ in range(12):
+        pose = (
+            307.5 + rng.uniform(-25, 25),
+            rng.uniform(-25, 25),
+            300,
+            180 + rng.uniform(-8, 8),
+            rng.uniform(-8, 8),
+            rng.uniform(-180, 180),
+        )
+        T = camera_from_target(pose_from_thesis(*pose))
+        res = pipe.process(r.render(T), full_frame=True)
+        assert res.valid
+        ex = exact_moments(T, "pin").moments
+        errs.append(
+            [
+                float(res.moments.m00 / ex.m00) - 1,
+                float(res.moments.xg - ex.xg) * K.fx,
+                float(res.moments.yg - ex.yg) * K.fy,
+            ]
+        )
+    errs = np.array(errs)
+    assert np.abs(errs[:, 0]).max() < 0.005
+    assert np.abs(errs[:, 1:]).max() < 0.15  # binarization of straight edges: ~0.03 px rms
+    assert np.sqrt(np.mean(errs[:, 1:] ** 2)) < 0.05
+
+
+@pytest.mark.parametrize(
+    "frame, verdict",
+    [
+        (np.zeros((480, 640, 3), np.uint8), Verdict.TARGET_LOST),  # all black
+        (_frame(), Verdict.TARGET_LOST),  # plate only
+        (_frame((300, 200, 315, 215)), Verdict.TARGET_LOST),  # 16x16 = 256 px < 500
+        (_frame((100, 100, 200, 200), (400, 250, 500, 350)), Verdict.SEVERAL_BLOBS),
+        (_frame((0, 200, 100, 300)), Verdict.AT_BORDER),  # touching the left border
+        (_frame((300, 400, 400, 479)), Verdict.AT_BORDER),  # touching the bottom border
+        (_frame((9, 100, 100, 200)), Verdict.AT_BORDER),  # 9 px from the border
+        (_frame((10, 10, 100, 100)), Verdict.OK),  # exactly 10 px: allowed
+        (_frame((200, 150, 300, 250), (500, 50, 505, 55)), Verdict.OK),  # speck ignored
+    ],
+)
+def test_verdicts_on_crafted_frames(pipe, frame, verdict):
+    res = pipe.process(frame)
+    assert res.reason is verdict
+    assert res.valid == (verdict is Verdict.OK)
+    assert (res.moments is not None) == res.valid
+
+
+def test_speck_does_not_enter_the_moments(pipe):
+    alone = pipe.process(_frame((200, 150, 300, 250)), full_frame=True)
+    with_speck = pipe.process(_frame((200, 150, 300, 250), (500, 50, 505, 55)), full_frame=True)
+    assert np.allclose(alone.moments.m, with_speck.moments.m, rtol=1e-12)
+    # a rectangle of 101 x 101 pixels: its exact area in the normalized plane
+    assert np.isclose(float(alone.moments.m00), 101 * 101 / (K.fx * K.fy))
+
+
+def test_border_margin_and_area_are_configurable():
+    cfg = PipelineConfig.for_target("pin", border_margin_px=0, min_area_px=100)
+    p = ImagePipeline(cfg, K)
+    assert p.process(_frame((0, 200, 100, 300))).valid
+    assert p.process(_frame((300, 200, 315, 215))).valid
+
+
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (np.zeros((480, 640, 3), np.float32), "uint8"),
+        (np.zeros((480, 640), np.uint8), r"\(H, W, 3\)"),
+        (np.zeros((480, 640, 4), np.uint8), r"\(H, W, 3\)"),
+        (np.zeros((720, 1280, 3), np.uint8), "intrinsics"),
+        ([[1, 2, 3]], "numpy array"),
+    ],
+)
+def test_bad_frames_raise_input_error(pipe, bad, message):
+    with pytest.raises(InputError, match=message):
+        pipe.process(bad)
+
+
+def test_bad_config():
+    with pytest.raises(InputError):
+        PipelineConfig(lower=(10, 10, 10), upper=(5, 255, 255))
+    with pytest.raises(InputError):
+        PipelineConfig(pixel="corner")
+    with pytest.raises(InputError):
+        ImagePipeline(intrinsics="no-camera")
+
+
+def _trajectory(n=30):
+    t = np.linspace(0, 1, n)
+    return [
+        (307.5 + 40 * np.sin(3 * s), 30 * np.sin(5 * s), 300 - 60 * s, 180 + 5 * s, -4 * s, 90 * s)
+        for s in t
+    ]
+
+
+def test_tracking_equals_full_frame():
+    r = Renderer("pin", K)
+    tracked = ImagePipeline(PipelineConfig.for_target("pin", tracking=True), K)
+    full = ImagePipeline(PipelineConfig.for_target("pin", tracking=False), K)
+    n_tracked = 0
+    poses = _trajectory()
+    poses.insert(10, (307.5, 400, 300, 180, 0, 0))  # target lost for one frame
+    poses.insert(20, (200, -80, 300, 180, 0, 0))  # a jump: outside the ROI
+    for pose in poses:
+        frame = r.render(camera_pose=pose_from_thesis(*pose))
+        a, b = tracked.process(frame), full.process(frame)
+        assert a.reason is b.reason and a.bbox == b.bbox and a.n_blobs == b.n_blobs
+        if a.valid:
+            assert np.allclose(a.moments.m, b.moments.m, rtol=1e-12, atol=1e-18)
+            assert np.allclose(a.moments.mu, b.moments.mu, rtol=1e-9, atol=1e-18)
+            assert np.array_equal(a.mask, b.mask)
+        n_tracked += a.tracked
+        assert not b.tracked
+    assert n_tracked >= len(poses) - 6
+    assert tracked.process(frame, full_frame=True).tracked is False
+
+
+def test_tracking_at_1280x720_and_full_frame_every():
+    K720 = camera_preset("d415-1280x720")
+    r = Renderer("pin", K720)
+    cfg = PipelineConfig.for_target("pin", full_frame_every=3)
+    p = ImagePipeline(cfg, K720)
+    flags = [
+        p.process(r.render(camera_pose=pose_from_thesis(*q))).tracked for q in _trajectory(80)[:9]
+    ]
+    assert flags == [False, True, True, False, True, True, False, True, True]
+
+
+@pytest.mark.parametrize("name", ["pin", "bracket", "arrow"])
+def test_realistic_profile_still_segments(name):
+    r = Renderer(name, K, profile="realistic", seed=11)
+    p = ImagePipeline(PipelineConfig.for_target(name), K)
+    for pose in [
+        (307.5, 0, 300, 180, 0, 0),
+        (320, 10, 270, 183, 3, 60),
+        (290, -20, 450, 176, 0, 0),
+    ]:
+        T = camera_from_target(pose_from_thesis(*pose))
+        res = p.process(r.render(T), full_frame=True)
+        assert res.valid, (name, pose, res.reason)
+        ex = exact_moments(T, name).moments
+        assert abs(float(res.moments.m00 / ex.m00) - 1) < 0.03
+        assert abs(float(res.moments.xg - ex.xg)) * K.fx < 1.0  # pose jitter 0.1 mm
+        assert abs(float(res.moments.yg - ex.yg)) * K.fy < 1.0
+
+
+def test_stages_of_figure_3_2(pipe):
+    frame = Renderer("pin", K).render(camera_from_target(desired_camera_pose()))
+    st = pipe.stages(frame)
+    assert list(st) == ["original", "segmented", "eroded", "dilated", "gray", "thresholded"]
+    res = pipe.process(frame)
+    assert np.array_equal(st["thresholded"] > 0, res.mask)
+
+
+def test_intrinsics_without_size_accept_any_frame():
+    p = ImagePipeline(intrinsics=Intrinsics(600, 600, 320, 240))
+    assert p.process(np.zeros((100, 120, 3), np.uint8)).reason is Verdict.TARGET_LOST
+
+
+def test_gray_threshold_step_applies():
+    frame = _frame((200, 150, 300, 250))
+    assert ImagePipeline(PipelineConfig.for_target("pin"), K).process(frame).valid
+    # red (200, 30, 35) has mean 88: a threshold above it removes the target (eq. 3.1)
+    dark = ImagePipeline(PipelineConfig.for_target("pin", gray_threshold=100), K)
+    assert dark.process(frame).reason is Verdict.TARGET_LOST
+    keep = ImagePipeline(PipelineConfig.for_target("pin", gray_threshold=80), K)
+    res = keep.process(frame)
+    assert res.valid and np.isclose(float(res.moments.m00), 101 * 101 / (K.fx * K.fy))
