@@ -17,6 +17,7 @@ moments do not suffer the cancellation of ``mu = f(m)`` far from the origin.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from math import comb, factorial
 
 import numpy as np
@@ -88,10 +89,23 @@ class Moments:
         return out
 
 
+@lru_cache(maxsize=32)
 def order_mask(order: int) -> np.ndarray:
-    """Boolean (order+1, order+1) array, True where i + j <= order."""
+    """Boolean (order+1, order+1) array, True where i + j <= order (read-only, cached)."""
     idx = np.arange(order + 1)
-    return idx[:, None] + idx[None, :] <= order
+    out = idx[:, None] + idx[None, :] <= order
+    out.flags.writeable = False
+    return out
+
+
+@lru_cache(maxsize=32)
+def _binomial_tables(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """C(p, k) for k <= p (zero above) and the exponents p - k (clipped at 0), both (n, n)."""
+    binom = np.array([[comb(p, k) if k <= p else 0 for k in range(n)] for p in range(n)], float)
+    expo = np.clip(np.arange(n)[:, None] - np.arange(n)[None, :], 0, None)
+    binom.flags.writeable = False
+    expo.flags.writeable = False
+    return binom, expo
 
 
 def _check_order(order) -> int:
@@ -102,12 +116,12 @@ def _check_order(order) -> int:
 
 def batch_last(a: np.ndarray) -> np.ndarray:
     """View (..., n, n) moment arrays as (n, n, ...): the layout every kernel here works in."""
-    return np.moveaxis(a, (-2, -1), (0, 1))
+    return a if a.ndim == 2 else np.moveaxis(a, (-2, -1), (0, 1))
 
 
 def batch_first(a: np.ndarray) -> np.ndarray:
     """Inverse of :func:`batch_last`."""
-    return np.moveaxis(a, (0, 1), (-2, -1))
+    return a if a.ndim == 2 else np.moveaxis(a, (0, 1), (-2, -1))
 
 
 def _translate_t(mt: np.ndarray, tx, ty, order: int) -> np.ndarray:
@@ -145,11 +159,8 @@ def _translate_t(mt: np.ndarray, tx, ty, order: int) -> np.ndarray:
 
 def _translation_matrix(t: float, n: int) -> np.ndarray:
     """T[p, k] = C(p, k) t^(p - k) for k <= p: moments along one axis move as T @ m."""
-    out = np.zeros((n, n))
-    for p in range(n):
-        for k in range(p + 1):
-            out[p, k] = comb(p, k) * t ** (p - k)
-    return out
+    binom, expo = _binomial_tables(n)
+    return binom * np.power(t, expo)
 
 
 def translate_moments(m: np.ndarray, tx, ty, order: int) -> np.ndarray:
@@ -168,10 +179,16 @@ def _from_local(m_local_t: np.ndarray, ox, oy, order: int, discrete: bool) -> Mo
     m00 = m_local_t[0, 0]
     dx = m_local_t[1, 0] / m00
     dy = m_local_t[0, 1] / m00
-    mu = _translate_t(m_local_t, -dx, -dy, order)
+    if m_local_t.ndim == 2:  # one object: four small matrix products
+        n = order + 1
+        keep = order_mask(order)
+        mu = _translation_matrix(-dx, n) @ m_local_t @ _translation_matrix(-dy, n).T * keep
+        m = _translation_matrix(ox, n) @ m_local_t @ _translation_matrix(oy, n).T * keep
+    else:
+        mu = _translate_t(m_local_t, -dx, -dy, order)
+        m = _translate_t(m_local_t, ox, oy, order)
     mu[1, 0] = 0.0  # exactly zero by definition
     mu[0, 1] = 0.0
-    m = _translate_t(m_local_t, ox, oy, order)
     return Moments(m=batch_first(m), mu=batch_first(mu), order=order, discrete=discrete)
 
 
@@ -464,20 +481,20 @@ def polygon_moments(vertices, order: int = 5, check: bool = True) -> Moments:
 # Masks
 
 
-def _pixel_weights(coord: np.ndarray, h: float, order: int, pixel: str) -> np.ndarray:
-    """Per-pixel weights w[k, i] with sum_k w[k, i] = moment of order i along one axis."""
-
-    def powers(x, first, count):  # x^first, ..., x^(first + count - 1) by products
-        cols = [x**first if first else np.ones_like(x)]
-        for _ in range(count - 1):
-            cols.append(cols[-1] * x)
-        return np.stack(cols, axis=1)
-
+@lru_cache(maxsize=64)
+def _axis_weights(count: int, focal: float, order: int, pixel: str) -> np.ndarray:
+    """Weights w[k, i] of ``count`` pixels centred on 0 along one axis: sum_k w[k, i] is the
+    moment of order i of a full row, in normalized units (cached: the ROI size is what varies)."""
+    coord = (np.arange(count) - (count - 1) / 2.0) / focal
+    h = 1.0 / focal
     if pixel == "point":  # eq. 2.17 at pixel centres, times the pixel size
-        return powers(coord, 0, order + 1) * h
-    hi = powers(coord + h / 2, 1, order + 1)  # exact integral over the pixel's extent
-    lo = powers(coord - h / 2, 1, order + 1)
-    return (hi - lo) / np.arange(1, order + 2)
+        out = np.vander(coord, order + 1, increasing=True) * h
+    else:  # exact integral over each pixel's extent
+        hi = np.vander(coord + h / 2, order + 2, increasing=True)[:, 1:]
+        lo = np.vander(coord - h / 2, order + 2, increasing=True)[:, 1:]
+        out = (hi - lo) / np.arange(1, order + 2)
+    out.flags.writeable = False
+    return out
 
 
 def mask_moments(mask, intrinsics: Intrinsics, order: int = 5, pixel: str = "area") -> Moments:
@@ -523,10 +540,8 @@ def mask_moments(mask, intrinsics: Intrinsics, order: int = 5, pixel: str = "are
     # coordinates relative to the ROI centre, in the normalized image plane
     ou = u0 + (w - 1) / 2.0
     ov = v0 + (h - 1) / 2.0
-    xs = (np.arange(u0, u0 + w) - ou) / intrinsics.fx
-    ys = (np.arange(v0, v0 + h) - ov) / intrinsics.fy
-    wx = _pixel_weights(xs, 1.0 / intrinsics.fx, order, pixel)
-    wy = _pixel_weights(ys, 1.0 / intrinsics.fy, order, pixel)
+    wx = _axis_weights(w, float(intrinsics.fx), order, pixel)
+    wy = _axis_weights(h, float(intrinsics.fy), order, pixel)
     rows = roi.astype(np.float64) @ wx  # (h, order+1): x-moments of each row
     m_local = (rows.T @ wy) * order_mask(order)
     ox = (ou - intrinsics.cx) / intrinsics.fx
