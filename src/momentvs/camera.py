@@ -102,3 +102,30 @@ def plane_coefficients(normal, point) -> np.ndarray:
     if np.any(d == 0):
         raise InputError("the plane passes through the camera centre: 1/Z is undefined")
     return n / d[..., None]
+
+
+def project_to_pixels(points_cam, intrinsics: Intrinsics) -> np.ndarray:
+    """Camera-frame points (..., 3) to pixel coordinates (..., 2): u = fx X/Z + cx (eq. 2.8)."""
+    return intrinsics.to_pixels(project(points_cam))
+
+
+def visible(points_cam, intrinsics: Intrinsics, margin_px: float = 0.0) -> np.ndarray:
+    """Which camera-frame points (..., 3) are in front of the camera and inside the image.
+
+    A point is visible when Z > 0 and its pixel lies at least ``margin_px`` inside the image
+    (``intrinsics.width`` x ``intrinsics.height``; pixel centres at integer coordinates).
+    """
+    if intrinsics.width is None or intrinsics.height is None:
+        raise InputError("visibility needs the image size: Intrinsics(..., width, height)")
+    p = np.asarray(points_cam, dtype=float)
+    if p.shape[-1:] != (3,):
+        raise InputError(f"points must have shape (..., 3), got {p.shape}")
+    z = p[..., 2]
+    front = z > 0
+    safe_z = np.where(front, z, 1.0)
+    u = intrinsics.fx * p[..., 0] / safe_z + intrinsics.cx
+    v = intrinsics.fy * p[..., 1] / safe_z + intrinsics.cy
+    lo = margin_px - 0.5
+    inside = (u >= lo) & (v >= lo)
+    inside &= (u <= intrinsics.width - 0.5 - margin_px) & (v <= intrinsics.height - 0.5 - margin_px)
+    return front & inside
