@@ -159,3 +159,24 @@ def test_importing_the_core_does_not_import_torch_or_cv2():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.stdout.split() == ["False", "False"]
+
+
+def test_features_of_a_rendered_rgb_frame_use_the_image_pipeline(tmp_path):
+    from momentvs.geometry import pose_from_thesis
+    from momentvs.sim.render import Renderer, camera_from_target, exact_moments
+
+    T_base_cam = pose_from_thesis(314.05, 37.05, 413.32, 166.21, -11.40, -16.25)  # pose A
+    rgb = Renderer("pin", "d415-640x480").render(camera_pose=T_base_cam)
+    path = tmp_path / "frame.png"
+    cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    result = invoke("features", str(path), "--camera", "d415-640x480", "--json")
+    assert result.exit_code == 0, result.stderr
+    moments = json.loads(result.stdout)["results"][0]["moments"]
+    exact = exact_moments(camera_from_target(T_base_cam), "pin").moments
+    intr = camera_preset("d415-640x480")
+    assert moments["m00"] == pytest.approx(float(exact.m00), rel=5e-3)
+    assert abs(moments["m10"] / moments["m00"] - float(exact.xg)) * intr.fx < 0.1
+    black = tmp_path / "black.png"
+    cv2.imwrite(str(black), np.zeros((480, 640, 3), np.uint8) + [0, 0, 90])
+    result = runner.invoke(app, ["features", str(black), "--camera", "d415-640x480"])
+    assert result.exit_code == 2 and "no usable target" in result.stderr
