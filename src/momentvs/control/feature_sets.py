@@ -39,23 +39,28 @@ we use ``c1, c2``.
 
 Gains (Table 5.11)
 ------------------
-The thesis' Liu gains are ``[0.9, 0.9, 150, 30, 60, 0.3]`` on features in
-``[px, px, px^2, px^(10/9), px^(10/9), rad]``. With a square, invertible L and per-feature
-gains, ``v = -L^-1 G e`` is unchanged if a feature (and with it its L row) is multiplied by
-any constant, because diagonal matrices commute: ``(D L)^-1 G (D e) = L^-1 G e``. So the
-feature units (pixels versus our normalized coordinates, which differ by fx, fy and fx fy) do
-not change the meaning of a gain: ``g_i`` is a rate (1/s), ``de_i/dt = -g_i e_i``. What does
-change it is the unit of the velocity the law's output was sent as. The DNN row of
-Table 5.11 pins that down: with ``L_DNN ~ I`` (eq. 5.6) the commands are
-``0.09 e_x [mm/s]`` and ``0.003 e_beta``, and the rotation gain only reproduces Table 5.12's
-decay (e.g. alpha: RMS 3.5 deg over 100 s from 16.2 deg, z: RMS 20.7 mm from 113 mm) if the
-arm read translation in mm/s and rotation in rad/s (``0.003 rad/s per deg`` = 0.17 1/s). An L
-built, as ours is, with SI velocity columns (m/s, rad/s) then makes the thesis' translational
-commands 1000 times smaller in SI than they read. For Liu's set, features xg, yg, a steer
-translation (L rows on vx, vz, vy), sx, sy and alpha steer rotation (wx, wy, wz), so the SI
-rates are ``[0.9, 0.9, 150] x 1e-3`` and ``[30, 60, 0.3] x 1``; the latter (30 and 60 1/s) are
-past what a 30 Hz loop can follow (``g dt < 2``), so the Liu defaults are the thesis' values
-scaled per-feature to SI rates *and* capped at a sampled-loop bound, see :data:`LIU_GAINS`.
+The thesis' Liu gains are ``[0.9, 0.9, 150, 30, 60, 0.3]`` on features in ``[px, px, px^2,
+px^(10/9), px^(10/9), rad]``. With a square, invertible L and per-feature gains, ``v = -L^-1 G
+e`` is unchanged if a feature (and with it its L row) is multiplied by any constant, because
+diagonal matrices commute: ``(D L)^-1 G (D e) = L^-1 G e``. So the feature units (pixels versus
+our normalized coordinates, which differ by fx, fy and fx fy) do not change the meaning of a
+gain: ``g_i`` is a rate (1/s), ``de_i/dt = -g_i e_i``. We read Table 5.11's gains as such rates.
+A second reading was checked and rejected: the DNN row (``L_DNN ~ I``, eq. 5.6) reproduces Table
+5.12's decay only if the arm read translation in mm/s and rotation in rad/s (alpha: RMS 3.5 deg
+over 100 s from 16.2 deg needs 0.003 rad/s per deg = 0.17 1/s); carried to Liu's set with an
+SI-column L, that would make the translation-steering gains (xg, yg, a) 1000 times smaller,
+0.0009 1/s on xg, and a 20 mm x offset still had 19.5 mm left after 30 s in our simulation. The
+rates 150, 30 and 60 1/s are past what a 30 Hz loop can follow (``g dt < 2`` for the sampled map
+``e <- (1 - g dt) e``), so the defaults cap every rate at :data:`GAIN_CAP` = 1 1/s: ``LIU_GAINS
+= [0.9, 0.9, 1, 1, 1, 0.3]`` (1/s), acting on xg, yg (normalized image coordinates), a
+(normalized area), sx, sy (dimensionless) and alpha (rad).
+
+Interaction matrix per set
+--------------------------
+``chaumette`` defaults to ``interaction="mean"``: with the current L its px, py (whose wx/wy
+rows are only 9 deg apart at the desired pose) let a +2 deg rx offset of the pin diverge
+(measured, free camera, 30 Hz), while the desired and mean matrices converge. The other sets
+use the current L.
 
 [Liu09] Liu, Xie, Zhang, "Moment-based visual servoing of a robot with a single camera",
 2009. [T05] Tahri & Chaumette, "Point-based and region-based image moments for visual servoing
@@ -91,18 +96,16 @@ __all__ = [
 
 #: Table 5.11, Liu row, as printed: gains on [xg, yg, a, sx, sy, alpha] in the thesis' units.
 TABLE_5_11_LIU_GAINS: tuple[float, ...] = (0.9, 0.9, 150.0, 30.0, 60.0, 0.3)
-#: Translation-steering features (their command was read in mm/s), see the module docstring.
-_LIU_SI_FACTOR = np.array([1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0])
 #: Highest per-feature rate (1/s) used by default for a 30 Hz loop: g dt = 1/30 * 1 keeps
 #: the sampled error map e <- (1 - g dt) e well inside (0, 1) even where L changes fast.
 GAIN_CAP = 1.0
 
 
 def _liu_gains() -> np.ndarray:
-    return np.minimum(np.asarray(TABLE_5_11_LIU_GAINS) * _LIU_SI_FACTOR, GAIN_CAP)
+    return np.minimum(np.asarray(TABLE_5_11_LIU_GAINS), GAIN_CAP)
 
 
-#: Default SI gains (1/s) of ``liu``: Table 5.11 mapped to SI rates, capped at GAIN_CAP.
+#: Default gains (1/s) of ``liu``: Table 5.11 read as rates, capped at GAIN_CAP.
 LIU_GAINS: tuple[float, ...] = tuple(float(g) for g in _liu_gains())
 
 
@@ -135,6 +138,7 @@ class MomentFeatureSet:
     name : str
     features : names of the k features, in order
     gains : default per-feature gains (1/s)
+    interaction : the interaction matrix the law should use by default (see IBVSLaw)
     plane_source : "desired" or "estimated" (see the module docstring)
     """
 
@@ -143,6 +147,7 @@ class MomentFeatureSet:
     gains: tuple[float, ...]
     plane_source: str = "desired"
     description: str = ""
+    interaction: str = "current"
 
     def __post_init__(self):
         if self.plane_source not in ("desired", "estimated"):
@@ -160,7 +165,7 @@ class MomentFeatureSet:
     def with_plane_source(self, plane_source: str) -> MomentFeatureSet:
         """A copy taking the plane from ``"desired"`` or ``"estimated"`` poses."""
         return MomentFeatureSet(
-            self.name, self.features, self.gains, plane_source, self.description
+            self.name, self.features, self.gains, plane_source, self.description, self.interaction
         )
 
     def _compute(self, moments, plane, a_star, z_star):
@@ -181,7 +186,9 @@ class MomentFeatureSet:
         s, L = self._compute(moments, plane, a_star, z_star)
         return Reference(s, L, plane.copy(), a_star, z_star)
 
-    def measure(self, moments: Moments, ref: Reference, plane=None) -> tuple[np.ndarray, np.ndarray]:
+    def measure(
+        self, moments: Moments, ref: Reference, plane=None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """s (k,) and L (k, 6) of a view; ``plane`` is needed with ``plane_source="estimated"``."""
         if self.plane_source == "desired":
             plane = ref.plane
@@ -207,7 +214,13 @@ def rotation_log(R) -> np.ndarray:
 
 
 def theta_u_interaction(tu) -> np.ndarray:
-    """L_theta-u = I - theta/2 [u]x + (1 - sinc(theta) / sinc^2(theta/2)) [u]x^2 [CH06]."""
+    """d(theta-u)/dt = L w for theta-u of c*R_c and the camera's own angular velocity w.
+
+    ``L = I + theta/2 [u]x + (1 - sinc(theta) / sinc^2(theta/2)) [u]x^2``: [CH06]'s matrix
+    with the sign of the [u]x term that goes with ``c*R_c <- c*R_c exp([w]x dt)`` (checked by
+    finite differences; [CH06] prints the minus sign of the inverse rotation). Either way
+    ``L theta-u = theta-u``, so the PBVS law gives ``w = -g theta-u``.
+    """
     tu = np.asarray(tu, dtype=float)
     th = float(np.linalg.norm(tu))
     if th < 1e-12:
@@ -215,7 +228,7 @@ def theta_u_interaction(tu) -> np.ndarray:
     U = skew(tu / th)
     sinc = np.sinc(th / np.pi)
     sinc2 = np.sinc(th / (2.0 * np.pi))
-    return np.eye(3) - 0.5 * th * U + (1.0 - sinc / sinc2**2) * (U @ U)
+    return np.eye(3) + 0.5 * th * U + (1.0 - sinc / sinc2**2) * (U @ U)
 
 
 @dataclass(frozen=True)
@@ -238,6 +251,7 @@ class PBVSFeatureSet:
     description: str = "pose from solvePnP on the outline, error (t, theta-u)"
     features: tuple[str, ...] = ("tx", "ty", "tz", "tux", "tuy", "tuz")
     plane_source: str = field(default="estimated")
+    interaction: str = "current"
 
     @property
     def angles(self) -> np.ndarray:
@@ -314,6 +328,7 @@ FEATURE_SETS: dict[str, MomentFeatureSet | PBVSFeatureSet] = {
         ("xg", "yg", "a", "px", "py", "alpha"),
         _TAHRI_CHAUMETTE_GAINS,
         description="Chaumette 2004 centroid, area, px, py, alpha",
+        interaction="mean",
     ),
     "pbvs": PBVSFeatureSet(),
 }
