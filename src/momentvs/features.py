@@ -110,29 +110,27 @@ class FeatureContext:
         self._L_mu = central_interaction_t(moments, self.plane)
         self._cache: dict[str, Jet] = {}
 
-    def mu(self, i: int, j: int) -> Jet:
-        """Jet of mu_ij."""
-        key = f"mu{i}{j}"
+    def _moment(self, kind: str, i: int, j: int) -> Jet:
+        key = f"{kind}{i}{j}"
         if key not in self._cache:
             if i + j > self.moments.order - 1:
                 raise InputError(
-                    f"the interaction matrix of mu{i}{j} needs moments of order {i + j + 1}; "
+                    f"the interaction matrix of {key} needs moments of order {i + j + 1}; "
                     f"these have order {self.moments.order}"
                 )
-            self._cache[key] = Jet(self.moments.mu[..., i, j], self._L_mu[:, i, j])
+            values, L = (
+                (self.moments.mu, self._L_mu) if kind == "mu" else (self.moments.m, self._L_raw)
+            )
+            self._cache[key] = Jet(values[..., i, j], L[:, i, j])
         return self._cache[key]
+
+    def mu(self, i: int, j: int) -> Jet:
+        """Jet of mu_ij."""
+        return self._moment("mu", i, j)
 
     def m(self, i: int, j: int) -> Jet:
         """Jet of m_ij."""
-        key = f"m{i}{j}"
-        if key not in self._cache:
-            if i + j > self.moments.order - 1:
-                raise InputError(
-                    f"the interaction matrix of m{i}{j} needs moments of order {i + j + 1}; "
-                    f"these have order {self.moments.order}"
-                )
-            self._cache[key] = Jet(self.moments.m[..., i, j], self._L_raw[:, i, j])
-        return self._cache[key]
+        return self._moment("m", i, j)
 
     def get(self, name: str) -> Jet:
         """Jet of a named feature or intermediate quantity."""
