@@ -14,6 +14,7 @@ from . import __version__
 from .camera import CAMERA_PRESETS, Intrinsics, camera_preset, parse_intrinsics
 from .cli_render import render_command
 from .cli_robot import robot_app
+from .cli_servo import compare_command, servo_app, tune_app
 from .errors import InputError
 from .features import EQUATIONS, FEATURE_NAMES, compute_features
 from .moments import Moments, mask_moments, polygon_moments
@@ -244,6 +245,9 @@ def demo_command() -> None:
 
 app.add_typer(robot_app, name="robot", help="Forward and inverse kinematics of the arm.")
 app.command("render")(render_command)
+app.add_typer(servo_app, name="servo")
+app.command("compare")(compare_command)
+app.add_typer(tune_app, name="tune")
 
 if __name__ == "__main__":  # pragma: no cover
     app()

@@ -1,0 +1,121 @@
+"""Experiments and their CLI: servo sim JSON, outputs, compare, Monte-Carlo, tuning."""
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from momentvs.cli import app
+from momentvs.control.experiments import (
+    POSES_MM_DEG,
+    SimConfig,
+    load_thesis_tables,
+    run_sim,
+    wilson_interval,
+)
+from momentvs.errors import InputError
+
+runner = CliRunner()
+FAST = ["--robot", "free", "--exact", "--rate", "10"]
+DOFS = ("x", "y", "z", "rx", "ry", "rz")
+
+
+def test_servo_sim_json_shape():
+    r = runner.invoke(app, ["servo", "sim", "--method", "tahri", "--pose", "A",
+                            "--duration", "20", *FAST, "--json"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    s = json.loads(r.stdout)
+    for key in ("method", "converged", "time_to_converge_s", "final_error", "metrics",
+                "path_length_ratio", "iterations"):  # fmt: skip
+        assert key in s
+    assert s["method"] == "tahri" and s["iterations"] == 200
+    assert set(s["final_error"]) == {"x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"}
+    for data in ("pose_error", "velocity"):
+        assert set(s["metrics"][data]) == set(DOFS)
+        for d in DOFS:
+            assert set(s["metrics"][data][d]) == {"rms", "max", "std"}
+    # Table 5.12's z error of pose A starts at -113.32 mm (desired - current)
+    assert np.isclose(s["metrics"]["pose_error"]["z"]["max"], -113.32, atol=0.01)
+    assert s["converged"] and 0 < s["time_to_converge_s"] < 20 and s["path_length_ratio"] >= 1
+
+
+def test_servo_sim_bad_input_exits_2():
+    for args in (["--pose", "Q"], ["--initial", "1,2,3"], ["--pose", "A", "--method", "dnn"],
+                 ["--pose", "A", "--robot", "ur5"], [], ["--pose", "A", "--gains", "1,2"],
+                 ["--pose", "A", "--initial", "1,2,3,4,5,6"]):  # fmt: skip
+        r = runner.invoke(app, ["servo", "sim", *args])
+        assert r.exit_code == 2, (args, r.output)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+
+
+def test_servo_sim_denso_unreachable_is_input_error():
+    with pytest.raises(InputError, match="unreachable"):
+        run_sim(SimConfig(initial=(307.5, 0, 900, 180, 0, 0), robot="denso", frames="exact"))
+
+
+def test_servo_sim_writes_outputs(tmp_path):
+    r = runner.invoke(app, ["servo", "sim", "--pose", "B", "--duration", "3", "--robot", "denso",
+                            "--rate", "10", "--out", str(tmp_path)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    for name in ("trajectory.png", "pose_error.png", "normalized_velocity.png", "centroid.png",
+                 "log.csv", "summary.json"):  # fmt: skip
+        assert (tmp_path / name).stat().st_size > 0, name
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["robot"] == "denso" and s["frames"] == "render" and s["iterations"] == 30
+    assert len((tmp_path / "log.csv").read_text().splitlines()) == 32
+
+
+def test_compare_tiny(tmp_path):
+    r = runner.invoke(app, ["compare", "--methods", "liu,pbvs", "--poses", "A", "--duration", "2",
+                            *FAST, "--out", str(tmp_path)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    report = (tmp_path / "report.md").read_text()
+    assert "Initial pose A" in report and "thesis Liu" in report
+    assert (tmp_path / "trajectory_A.png").is_file()
+    assert (tmp_path / "A_liu" / "pose_error.png").is_file()
+    res = json.loads((tmp_path / "compare.json").read_text())
+    assert set(res["runs"]["A"]) == {"liu", "pbvs"}
+    tables = load_thesis_tables()
+    if tables is not None:  # the thesis' Liu figure sits beside ours
+        assert "30.883" in report
+        row = res["tables"]["A"][0]
+        assert (row["data"], row["dof"], row["stat"]) == ("pose_error", "x", "rms")
+        assert row["thesis_liu"] == 30.883 and set(row["ours"]) == {"liu", "pbvs"}
+    r = runner.invoke(app, ["compare", "--poses", "Z", *FAST])
+    assert r.exit_code == 2 and r.stderr.startswith("error: ")
+
+
+def test_monte_carlo_tiny():
+    r = runner.invoke(app, ["compare", "--methods", "pbvs", "--random", "3", "--seed", "1",
+                            "--duration", "8", *FAST, "--json"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    res = json.loads(r.stdout)["methods"]["pbvs"]
+    assert res["runs"] + res["unreachable"] == 3
+    lo, hi = res["success_ci95"]
+    assert 0 <= lo <= res["success_rate"] <= hi <= 1
+
+
+def test_wilson_interval():
+    lo, hi = wilson_interval(5, 10)
+    assert np.isclose(lo, 0.2366, atol=1e-4) and np.isclose(hi, 0.7634, atol=1e-4)
+    lo, hi = wilson_interval(0, 10)
+    assert lo == 0.0 and np.isclose(hi, 0.2775, atol=1e-4)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_tune_gains_tiny():
+    pytest.importorskip("optuna")
+    args = ["--method", "pbvs", "--trials", "2", "--train", "1", "--test", "1"]
+    r = runner.invoke(app, ["tune", "gains", *args, "--duration", "4", "--rate", "10", "--json"])
+    assert r.exit_code == 0, r.output
+    res = json.loads(r.stdout)
+    assert len(res["best_gains"]) == 6 and set(res["held_out"]) == {"best", "default"}
+
+
+def test_poses_table_5_10():
+    tables = load_thesis_tables()
+    assert POSES_MM_DEG["A"] == (314.05, 37.05, 413.32, 166.21, -11.40, -16.25)
+    if tables is not None:
+        assert set(tables) >= {"A", "B", "C"}
