@@ -377,5 +377,5 @@ def stack(features: dict[str, Jet], names: Iterable[str]) -> tuple[np.ndarray, n
     """Stack chosen features into s (..., k) and L_s (..., k, 6)."""
     names = list(names)
     s = np.stack([features[n].v for n in names], axis=-1)
-    L = np.stack([features[n].L for n in names], axis=-2)
+    L = np.moveaxis(np.stack([features[n].d for n in names]), (0, 1), (-2, -1))
     return s, L

@@ -37,7 +37,8 @@ def as_plane(plane, batch_shape: tuple[int, ...]) -> np.ndarray:
 def _shifted(arr_t: np.ndarray, order: int):
     """For batch-last arr_t (n, n, ...): get(di, dj) -> arr[i + di, j + dj] on the (order, order)
     grid, zero outside."""
-    padded = np.pad(arr_t, [(1, 1), (1, 1)] + [(0, 0)] * (arr_t.ndim - 2))
+    padded = np.zeros((arr_t.shape[0] + 2, arr_t.shape[1] + 2) + arr_t.shape[2:])
+    padded[1:-1, 1:-1] = arr_t
 
     def get(di: int, dj: int) -> np.ndarray:
         return padded[1 + di : 1 + di + order, 1 + dj : 1 + dj + order]
