@@ -5,7 +5,8 @@ Run: ``python benchmarks/bench_vision.py``. Prints medians of:
 * the pipeline on a 1280x720 frame while tracking and on the full frame (targets 0.5 ms, 2 ms),
   with the share of :func:`momentvs.moments.mask_moments` in it;
 * the same steps written with scikit-image, as the thesis did (baseline, same run);
-* render + pipeline at 640x480 in frames/s (target 2,500/s), clean and realistic;
+* render + pipeline at 640x480 in frames/s (target 2,500/s), clean and realistic, with the
+  share of the exact-coverage rasterization and of the 3-channel segmentation (cv2.inRange);
 * a frame copy, the floor of any frame-producing step.
 """
 
@@ -19,7 +20,15 @@ import numpy as np
 from momentvs.camera import camera_preset
 from momentvs.geometry import pose_from_thesis
 from momentvs.moments import mask_moments
-from momentvs.sim.render import Renderer, camera_from_target, desired_camera_pose
+from momentvs.sim.render import (
+    Renderer,
+    _bounds,
+    _box,
+    _coverage8,
+    camera_from_target,
+    desired_camera_pose,
+    project_outline,
+)
 from momentvs.vision import ImagePipeline, PipelineConfig
 
 
@@ -51,6 +60,25 @@ def skimage_pipeline(rgb, lower, upper, threshold=0, order=5):
     m = measure.moments(binary.astype(float), order=order)
     mu = measure.moments_central(binary.astype(float), order=order)
     return regions[0].bbox, m, mu
+
+
+def _print_shares(renderer, pipe, pose, target, K, lower, upper) -> None:
+    """Time of the exact-coverage rasterization and of the segmentation of the tracking ROI."""
+    T = camera_from_target(pose)
+    uv = K.to_pixels(project_outline(T, target))
+    bounds = _bounds(uv)
+    box = _box(bounds, K.width, K.height, 1)
+    t_cov = _median_us(lambda: _coverage8(uv, box, bounds))
+    frame = renderer.render(T)
+    pipe.reset()
+    pipe.process(frame)
+    u0, v0, u1, v1 = pipe.process(frame).roi
+    roi = frame[v0:v1, u0:u1]
+    t_seg = _median_us(lambda: cv2.inRange(roi, lower, upper))
+    print(
+        f"  of which: exact coverage {t_cov:.1f} us ({box[2] - box[0]}x{box[3] - box[1]} px), "
+        f"cv2.inRange on the {u1 - u0}x{v1 - v0} ROI {t_seg:.1f} us"
+    )
 
 
 def main() -> None:
@@ -113,6 +141,8 @@ def main() -> None:
             f"({t_step:.1f} us; render alone {t_render:.1f} us; valid {valid}/{len(poses)})"
             + ("   (target >= 2500/s)" if profile == "clean" else "")
         )
+        if profile == "clean":
+            _print_shares(renderer, p, poses[0], target, K, lower, upper)
     buf = np.empty((480, 640, 3), np.uint8)
     src = np.zeros_like(buf)
     t_copy = _median_us(lambda: np.copyto(buf, src))

@@ -187,3 +187,38 @@ def test_render_command(tmp_path):
         assert res.exit_code == 2, bad
         assert res.output.count("\n") == 1 and res.output.startswith("error: ")
         assert "Traceback" not in res.output
+
+
+def test_fast_pieces_equal_the_reference_pieces():
+    """The renderer's unclipped path (_pieces_inside) gives the coverage of the general one."""
+    import cv2
+
+    from momentvs.sim.render import _coverage_sums, _pieces, _pieces_inside
+
+    rng = np.random.default_rng(3)
+    for i in range(60):
+        poly = _random_polygon(rng, rng.uniform(60, 100, 2), 50)
+        if i % 3 == 1:
+            poly = np.round(poly * 2) / 2  # vertices on grid lines and pixel centres
+        elif i % 3 == 2:
+            poly = np.round(poly)
+        box = (0, 0, 200, 200)
+        ref = _coverage_sums(poly, box, cv2.CV_64F, _pieces)
+        fast = _coverage_sums(poly, box, cv2.CV_64F, _pieces_inside)
+        assert np.abs(fast - ref).max() < 1e-9
+        assert np.isclose(np.abs(fast).sum(), float(polygon_moments(poly).m00), rtol=1e-12)
+
+
+def test_partly_visible_target_uses_the_clipping_path():
+    r = Renderer("pin", K)
+    t = load_target("pin")
+    pose = pose_from_thesis(307.5, 95, 300, 180, 0, 0)  # the silhouette crosses the border
+    T = camera_from_target(pose)
+    frame = r.render(T)
+    uv = K.to_pixels(project_outline(T, t))
+    assert uv[:, 1].min() < 480 < uv[:, 1].max()
+    cov = coverage(uv, (0, 0, 640, 480))
+    c = np.argmax(np.abs(np.subtract(t.colour, t.plate_colour)))
+    expect = t.plate_colour[c] + cov * (t.colour[c] - t.plate_colour[c])
+    inside = cov > 1e-9
+    assert np.abs(frame[..., c][inside] - expect[inside]).max() <= 1.0

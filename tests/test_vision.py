@@ -215,3 +215,29 @@ def test_gray_threshold_step_applies():
     keep = ImagePipeline(PipelineConfig.for_target("pin", gray_threshold=80), K)
     res = keep.process(frame)
     assert res.valid and np.isclose(float(res.moments.m00), 101 * 101 / (K.fx * K.fy))
+
+
+@pytest.mark.parametrize("pixel", ["area", "point"])
+def test_mask_moments_from_runs_equal_the_pixel_sums(pixel):
+    """mask_moments reads row runs; a direct sum over the pixels gives the same moments."""
+    rng = np.random.default_rng(2)
+    intr = Intrinsics(612.4, 610.6, 40.3, 37.8)
+    for _ in range(10):
+        mask = (rng.random((70, 90)) < 0.6).astype(np.uint8) * rng.integers(1, 256)
+        mask[:, :3] = 0
+        mask[rng.integers(0, 70), :] = 7  # a full row, another nonzero value
+        v, u = np.nonzero(mask)
+        x, y = (u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy
+        hx, hy = 1 / intr.fx, 1 / intr.fy
+        ref = np.zeros((6, 6))
+        for i in range(6):
+            for j in range(6 - i):
+                if pixel == "area":
+                    fx_ = ((x + hx / 2) ** (i + 1) - (x - hx / 2) ** (i + 1)) / (i + 1)
+                    fy_ = ((y + hy / 2) ** (j + 1) - (y - hy / 2) ** (j + 1)) / (j + 1)
+                else:
+                    fx_, fy_ = x**i * hx, y**j * hy
+                ref[i, j] = np.sum(fx_ * fy_)
+        got = mask_moments(mask, intr, pixel=pixel)
+        np.testing.assert_allclose(got.m, ref, rtol=1e-10, atol=1e-13 * np.abs(ref).max())
+        np.testing.assert_allclose(mask_moments(mask > 0, intr, pixel=pixel).m, got.m, rtol=0)

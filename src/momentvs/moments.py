@@ -497,6 +497,38 @@ def _axis_weights(count: int, focal: float, order: int, pixel: str) -> np.ndarra
     return out
 
 
+@lru_cache(maxsize=64)
+def _axis_prefix(count: int, focal: float, order: int, pixel: str) -> np.ndarray:
+    """Prefix sums of :func:`_axis_weights`, (count + 1, order + 1): a run of pixels k0..k1-1
+    has the moments ``P[k1] - P[k0]``."""
+    w = _axis_weights(count, focal, order, pixel)
+    out = np.concatenate([np.zeros((1, order + 1)), np.cumsum(w, axis=0)])
+    out.flags.writeable = False
+    return out
+
+
+def _row_runs(binary: np.ndarray) -> np.ndarray | None:
+    """Ends of the horizontal runs of nonzero pixels of a uint8 image, as (x, y) pairs (2R, 2).
+
+    Pair 2r is where run r starts (its first column), pair 2r + 1 where it ends (one past its
+    last column), in row-major order; None if the image is empty.
+    """
+    import cv2  # lazily: importing the core stays light
+
+    h, w = binary.shape
+    padded = np.zeros((h, w + 2), np.uint8)  # a zero column either side closes every run
+    cv2.compare(binary, 0, cv2.CMP_NE, dst=padded[:, 1:-1])
+    edges = cv2.bitwise_xor(padded[:, 1:], padded[:, :-1])  # edge k: between columns k-1, k
+    found = cv2.findNonZero(edges)  # row-major: starts and ends alternate
+    return None if found is None else found.reshape(-1, 2)
+
+
+def _box_of(points: np.ndarray) -> tuple[int, int, int, int]:
+    import cv2
+
+    return cv2.boundingRect(points)
+
+
 def mask_moments(mask, intrinsics: Intrinsics, order: int = 5, pixel: str = "area") -> Moments:
     """Moments of a binary mask in normalized image coordinates.
 
@@ -510,6 +542,12 @@ def mask_moments(mask, intrinsics: Intrinsics, order: int = 5, pixel: str = "are
         ``"area"``: each pixel is the square it covers, integrated exactly (the moments of the
         union of pixel squares). ``"point"``: each pixel is a point at its centre weighted by the
         pixel area 1/(fx fy) (eq. 2.17 scaled; what ``cv2.moments`` computes in pixels).
+
+    Notes
+    -----
+    The mask is read as horizontal runs of object pixels: a run's moments along x are the
+    difference of two prefix sums of the per-pixel weights, so the cost grows with the number
+    of runs, not of pixels. Sums are float64 about the centre of the bounding box.
     """
     order = _check_order(order)
     if not isinstance(intrinsics, Intrinsics):
@@ -530,22 +568,24 @@ def mask_moments(mask, intrinsics: Intrinsics, order: int = 5, pixel: str = "are
         )
     if mask.dtype.kind == "f" and not np.all(np.isfinite(mask)):
         raise InputError("mask contains NaN or inf")
-    import cv2  # lazily: importing the core stays light
-
-    binary = mask.view(np.uint8) if mask.dtype == bool else (mask != 0).view(np.uint8)
-    u0, v0, w, h = cv2.boundingRect(np.ascontiguousarray(binary))
-    if w == 0 or h == 0:
+    if mask.dtype == np.uint8:
+        binary = mask
+    else:
+        binary = mask.view(np.uint8) if mask.dtype == bool else (mask != 0).view(np.uint8)
+    ends = _row_runs(np.ascontiguousarray(binary))
+    if ends is None:
         raise InputError("empty mask: no pixel belongs to the object")
-    roi = binary[v0 : v0 + h, u0 : u0 + w]
-    # coordinates relative to the ROI centre, in the normalized image plane
-    ou = u0 + (w - 1) / 2.0
-    ov = v0 + (h - 1) / 2.0
-    wx = _axis_weights(w, float(intrinsics.fx), order, pixel)
+    u0, v0, w, h = _box_of(ends)  # bounding box of the object (x of an end: one past it)
+    w -= 1
+    x, y = ends[:, 0], ends[0::2, 1]
+    px = _axis_prefix(w, float(intrinsics.fx), order, pixel)
     wy = _axis_weights(h, float(intrinsics.fy), order, pixel)
-    rows = roi.astype(np.float64) @ wx  # (h, order+1): x-moments of each row
-    m_local = (rows.T @ wy) * order_mask(order)
-    ox = (ou - intrinsics.cx) / intrinsics.fx
-    oy = (ov - intrinsics.cy) / intrinsics.fy
+    at_ends = px.take(x - u0, axis=0).reshape(-1, 2, order + 1)
+    runs = at_ends[:, 1] - at_ends[:, 0]  # (R, order+1): x-moments of each run
+    m_local = (runs.T @ wy.take(y - v0, axis=0)) * order_mask(order)
+    # coordinates relative to the box centre, in the normalized image plane
+    ox = (u0 + (w - 1) / 2.0 - intrinsics.cx) / intrinsics.fx
+    oy = (v0 + (h - 1) / 2.0 - intrinsics.cy) / intrinsics.fy
     return _from_local(m_local, ox, oy, order, discrete=False)
 
 

@@ -303,7 +303,7 @@ class ImagePipeline:
         contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         areas = [cv2.contourArea(c) for c in contours]
         big = [i for i, a in enumerate(areas) if a > cfg.min_area_px]
-        largest = int(np.argmax(areas)) if areas else -1
+        largest = max(range(len(areas)), key=areas.__getitem__) if areas else -1
         bbox = None
         if largest >= 0:
             cu, cv_, cw, ch = cv2.boundingRect(contours[largest])

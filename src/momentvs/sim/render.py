@@ -22,6 +22,7 @@ Frames are RGB ``uint8`` arrays of shape ``(H, W, 3)``. Pixel ``(u, v)`` covers 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import NamedTuple
 
@@ -30,7 +31,7 @@ import numpy as np
 
 from ..camera import Intrinsics, camera_preset, plane_coefficients
 from ..errors import InputError
-from ..geometry import invert, pose_from_thesis, pose_to_matrix
+from ..geometry import pose_from_thesis, pose_to_matrix
 from ..moments import Moments, polygon_moments
 from .targets import Target, load_target
 
@@ -66,12 +67,20 @@ def desired_camera_pose() -> np.ndarray:
 
 def _check_transform(T, what: str) -> np.ndarray:
     T = np.asarray(T, dtype=float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+    if T.shape != (4, 4) or not math.isfinite(sum(T.ravel().tolist())):  # inf - inf is NaN
         raise InputError(f"{what} must be a finite 4x4 transform, got shape {T.shape}")
-    R = T[:3, :3]
-    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    # plain floats: a 3x3 block is too small for numpy to pay off
+    (a, b, c, _), (d, e, f, _), (g, h, i, _), _ = T.tolist()
     det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-    if abs(det - 1.0) > 1e-6 or np.abs(R @ R.T - np.eye(3)).max() > 1e-6:
+    gram = (  # R R^T - I, upper triangle
+        a * a + b * b + c * c - 1.0,
+        d * d + e * e + f * f - 1.0,
+        g * g + h * h + i * i - 1.0,
+        a * d + b * e + c * f,
+        a * g + b * h + c * i,
+        d * g + e * h + f * i,
+    )
+    if abs(det - 1.0) > 1e-6 or max(map(abs, gram)) > 1e-6:
         raise InputError(f"{what} must hold a rotation matrix in its upper-left 3x3 block")
     return T
 
@@ -81,7 +90,12 @@ def camera_from_target(T_base_cam, T_base_target=None) -> np.ndarray:
     T_base_cam = _check_transform(T_base_cam, "camera pose")
     T_bt = DEFAULT_TARGET_POSE if T_base_target is None else T_base_target
     T_bt = _check_transform(T_bt, "target pose")
-    return invert(T_base_cam) @ T_bt
+    Rt = T_base_cam[:3, :3].T
+    out = np.empty((4, 4))
+    out[:3] = Rt @ T_bt[:3]  # [R^T R_bt | R^T t_bt], then minus R^T t_cam
+    out[:3, 3] -= Rt @ T_base_cam[:3, 3]
+    out[3] = (0.0, 0.0, 0.0, 1.0)
+    return out
 
 
 def _resolve_target(target) -> Target:
@@ -218,7 +232,45 @@ def _pieces(uv, box):
     return row, col, dy, fx
 
 
-def _coverage_sums(uv, box, depth=cv2.CV_64F) -> np.ndarray:
+def _pieces_inside(uv, box):
+    """:func:`_pieces` for a polygon inside the pixels of ``box`` (nothing to clip).
+
+    The same pieces, found with fewer numpy steps: every edge is split where it crosses the
+    grid lines, all split points (vertices and crossings) are ordered along the outline by
+    ``edge + t``, and consecutive ones bound a piece inside one cell.
+    """
+    u0, v0 = box[0], box[1]
+    p = uv.T - np.array([[u0 - 0.5], [v0 - 0.5]])  # (2, n): cell (c, r) covers [c, c+1)
+    n = p.shape[1]
+    q = np.concatenate([p[:, 1:], p[:, :1]], axis=1)
+    d = q - p
+    fp, fq = np.floor(p), np.floor(q)
+    counts = np.abs(fq - fp).astype(np.int64).ravel()  # grid lines crossed, per axis and edge
+    ends = np.cumsum(counts)
+    edge = np.arange(n, dtype=float)
+    groups = np.empty((2, n, 6))  # per axis and edge: what its crossings need
+    groups[..., 0] = np.minimum(fp, fq) + 1.0 - (ends - counts).reshape(2, n)
+    groups[..., 1], groups[..., 2] = p, d
+    groups[..., 3], groups[..., 4] = p[::-1], d[::-1]
+    groups[..., 5] = edge
+    g = np.repeat(groups.reshape(2 * n, 6), counts, axis=0)
+    k = g[:, 0] + np.arange(len(g))  # the grid line crossed (x = k first, then y = k)
+    t = (k - g[:, 1]) / g[:, 2]
+    other = g[:, 3] + t * g[:, 4]
+    nx = int(ends[n - 1])
+    # the closed path of split points: vertices, crossings, vertex 0 again, ordered by edge + t
+    # (equal keys mean the same point; a stable sort is fastest on these sorted runs)
+    order = np.argsort(np.concatenate([edge, g[:, 5] + t, (float(n),)]), kind="stable")
+    x0, y0 = p[:, :1]
+    xy = np.concatenate([p[0], k[:nx], other[nx:], x0, p[1], other[:nx], k[nx:], y0])
+    pts = xy.reshape(2, -1).take(order, axis=1)
+    mid = (pts[:, 1:] + pts[:, :-1]) * 0.5
+    dy = pts[1, 1:] - pts[1, :-1]
+    col, row = mid.astype(np.int64)  # floor: every piece lies inside the box
+    return row, col, dy, mid[0] - col
+
+
+def _coverage_sums(uv, box, depth=cv2.CV_64F, pieces=_pieces) -> np.ndarray:
     """Signed coverage of ``box`` as a view (h, w) into a 2-D prefix sum (``cv2.integral``).
 
     Each piece adds ``dy (1 - fx)`` to its cell and ``dy fx`` to the next cell of its row; the
@@ -228,22 +280,31 @@ def _coverage_sums(uv, box, depth=cv2.CV_64F) -> np.ndarray:
     """
     u0, v0, u1, v1 = box
     w, h = u1 - u0, v1 - v0
-    row, col, dy, fx = _pieces(uv, box)
+    row, col, dy, fx = pieces(uv, box)
     stride = w + 1
     k = row * stride + col
     a = dy * (1.0 - fx)
     b = dy * fx
-    keys = np.concatenate([k, k + 1, k + stride, k + stride + 1])
-    vals = np.concatenate([a, b, -a, -b])
+    keys = (k + np.array([[0], [1], [stride], [stride + 1]])).ravel()
+    ab = np.concatenate([a, b])
+    vals = np.concatenate([ab, -ab])
     acc = np.bincount(keys, weights=vals, minlength=(h + 1) * stride)
     acc = acc.astype(np.float64 if depth == cv2.CV_64F else np.float32, copy=False)
     prefix = cv2.integral(acc.reshape(h + 1, stride), sdepth=depth)
     return prefix[1 : h + 1, 1 : w + 1]
 
 
-def _coverage8(uv, box) -> np.ndarray:
-    """Coverage of ``box`` as uint8 0..255 (rounded, saturated; float32 sums suffice)."""
-    return cv2.convertScaleAbs(_coverage_sums(uv, box, cv2.CV_32F), alpha=255.0)
+def _coverage8(uv, box, bounds) -> np.ndarray:
+    """Coverage of ``box`` as uint8 0..255 (rounded, saturated; float32 sums suffice).
+
+    ``bounds`` (x0, y0, x1, y1) of ``uv`` tell whether the polygon lies inside the pixels of
+    the box, so that no piece needs clipping (:func:`_pieces_inside`).
+    """
+    x0, y0, x1, y1 = bounds
+    u0, v0, u1, v1 = box
+    inside = x0 >= u0 - 0.5 and y0 >= v0 - 0.5 and x1 < u1 - 0.5 and y1 < v1 - 0.5
+    pieces = _pieces_inside if inside else _pieces
+    return cv2.convertScaleAbs(_coverage_sums(uv, box, cv2.CV_32F, pieces), alpha=255.0)
 
 
 def _clip_near(pts: np.ndarray) -> np.ndarray:
@@ -261,14 +322,20 @@ def _clip_near(pts: np.ndarray) -> np.ndarray:
     return np.array(out) if out else np.zeros((0, 3))
 
 
-def _box(uv: np.ndarray, width: int, height: int, pad: int) -> tuple[int, int, int, int]:
-    lo = np.floor(uv.min(axis=0) + 0.5).astype(int) - pad
-    hi = np.floor(uv.max(axis=0) + 0.5).astype(int) + 1 + pad
+def _bounds(uv: np.ndarray) -> tuple[float, float, float, float]:
+    """(x0, y0, x1, y1): the extent of the points ``uv`` (V, 2), as plain floats."""
+    (x0, y0), (x1, y1) = uv.min(axis=0).tolist(), uv.max(axis=0).tolist()
+    return x0, y0, x1, y1
+
+
+def _box(bounds, width: int, height: int, pad: int) -> tuple[int, int, int, int]:
+    """Pixels (u0, v0, u1, v1) whose squares meet the ``bounds``, grown by ``pad``, clipped."""
+    x0, y0, x1, y1 = bounds
     return (
-        int(max(lo[0], 0)),
-        int(max(lo[1], 0)),
-        int(min(hi[0], width)),
-        int(min(hi[1], height)),
+        max(math.floor(x0 + 0.5) - pad, 0),
+        max(math.floor(y0 + 0.5) - pad, 0),
+        min(math.floor(x1 + 0.5) + 1 + pad, width),
+        min(math.floor(y1 + 0.5) + 1 + pad, height),
     )
 
 
@@ -408,6 +475,11 @@ class Renderer:
             self._noise_pos = None
             self._backgrounds = [base]
         self._lut_cache: dict = {}
+        # silhouette then plate vertices, homogeneous in the target frame: (X, Y, 0, 1)
+        both = np.concatenate([self.target.outline, self.target.plate])
+        self._points_h = np.column_stack([both, np.zeros(len(both)), np.ones(len(both))])
+        self._n_outline = len(self.target.outline)
+        self._K = self.intrinsics.matrix
 
     def _add_noise(self, region: np.ndarray, v0: int, u0: int) -> None:
         """Add signed noise from the precomputed tile at a random offset, in place, saturated."""
@@ -419,13 +491,14 @@ class Renderer:
         cv2.subtract(region, self._noise_neg[sl], dst=region)
 
     def _lut(self, colour_a, colour_b) -> np.ndarray:
+        """Colour map (256, 1, 3): ``colour_a`` blended to ``colour_b`` at coverage k/255."""
         key = (colour_a, colour_b)
         lut = self._lut_cache.get(key)
         if lut is None:
             k = np.arange(256)[:, None] / 255.0
             a = np.asarray(colour_a, float)
             b = np.asarray(colour_b, float)
-            lut = np.rint(a + k * (b - a)).clip(0, 255).astype(np.uint8).reshape(1, 256, 3)
+            lut = np.rint(a + k * (b - a)).clip(0, 255).astype(np.uint8).reshape(256, 1, 3)
             if len(self._lut_cache) > 64:
                 self._lut_cache.clear()
             self._lut_cache[key] = lut
@@ -468,27 +541,26 @@ class Renderer:
                 raise InputError("give T_cam_target or camera_pose/target_pose, not both")
             T = _check_transform(T_cam_target, "T_cam_target")
         T = self._jitter(T)
-        K = self.intrinsics
         h, w = self.shape[:2]
         pr = self.profile
         if out is None:
             out = np.empty(self.shape, np.uint8)
         elif out.shape != self.shape or out.dtype != np.uint8:
             raise InputError(f"out must be a uint8 array of shape {self.shape}")
-        background = self._backgrounds[int(self.rng.integers(len(self._backgrounds)))]
-        np.copyto(out, background)
+        bgs = self._backgrounds
+        np.copyto(out, bgs[int(self.rng.integers(len(bgs)))] if len(bgs) > 1 else bgs[0])
 
-        R, t = T[:3, :3], T[:3, 3]
-        pts = self.target.outline_points() @ R.T + t
-        if np.any(pts[:, 2] <= _NEAR):
+        # project with K [R | t]: the third coordinate is the depth
+        uvw = self._points_h @ (self._K @ T[:3]).T
+        n = self._n_outline
+        if uvw[:n, 2].min() <= _NEAR:
             raise InputError(
                 "the target is behind the camera (or crosses its plane): cannot render"
             )
-        f, c = (K.fx, K.fy), (K.cx, K.cy)
-        uv = pts[:, :2] / pts[:, 2:] * f + c
-        plate3 = self.target.plate_points() @ R.T + t
+        uv = uvw[:n, :2] / uvw[:n, 2:]
+        plate3 = uvw[n:]
         if plate3[:, 2].min() < _NEAR:
-            plate3 = _clip_near(plate3)
+            plate3 = _clip_near(plate3)  # clipping commutes with the linear map K
         if pr.colour_jitter:
             dc = self.rng.normal(0, pr.colour_jitter, 3)
             colour = tuple(
@@ -501,27 +573,29 @@ class Renderer:
         # a plane has two sides: a target seen from below the table is drawn as well
         if len(plate3) < 3:
             return out
-        puv = plate3[:, :2] / plate3[:, 2:] * f + c
-        blur_pad = int(np.ceil(3 * pr.blur_sigma)) + 1 if pr.blur_sigma else 0
-        pbox = _box(np.clip(puv, -1.0, [w, h]), w, h, 1 + blur_pad)
+        puv = plate3[:, :2] / plate3[:, 2:]
+        blur_pad = math.ceil(3 * pr.blur_sigma) + 1 if pr.blur_sigma else 0
+        pb = _bounds(puv)
+        clipped = [min(max(b, -1.0), lim) for b, lim in zip(pb, (w, h, w, h), strict=True)]
+        pbox = _box(clipped, w, h, 1 + blur_pad)
         if pbox[2] <= pbox[0] or pbox[3] <= pbox[1]:
             return out
         # plate: OpenCV's polygon fill (its edge is not measured; anti-aliased when realistic)
         guard = 4.0 * max(w, h)
         puv_fill = puv
-        if np.any(np.abs(puv) > guard):
+        if min(pb) < -guard or max(pb) > guard:
             puv_fill = _clip_box(puv, -guard, guard)
         if len(puv_fill) >= 3:
             fill_pts = np.rint(puv_fill * 4).astype(np.int32)
             line = cv2.LINE_AA if self._realistic else cv2.LINE_8
             cv2.fillPoly(out, [fill_pts], plate_colour, line, shift=2)
         # silhouette: exact coverage, blended linearly between plate and silhouette colours
-        tbox = _box(uv, w, h, 1)
+        bounds = _bounds(uv)
+        tbox = _box(bounds, w, h, 1)
         if tbox[2] > tbox[0] and tbox[3] > tbox[1]:
-            cov8 = _coverage8(uv, tbox)
+            cov8 = _coverage8(uv, tbox, bounds)
             region = out[tbox[1] : tbox[3], tbox[0] : tbox[2]]
-            lut = self._lut(plate_colour, colour)
-            blended = cv2.LUT(cv2.cvtColor(cov8, cv2.COLOR_GRAY2RGB), lut)
+            blended = cv2.applyColorMap(cov8, self._lut(plate_colour, colour))
             cv2.copyTo(blended, cov8, region)
         if self._realistic:
             self._degrade(out, pbox)
