@@ -277,3 +277,14 @@ def test_simplicity_check_agrees_with_brute_force(monkeypatch, dense_max):
         checked += 1
     assert checked > 200
     assert moments._simple_polygon_defects(u_shape[None], np.array([8]))[0] == -1
+
+
+def test_few_polygon_quadrature_path_equals_the_batched_recursion(monkeypatch):
+    import momentvs.moments as moments
+
+    polys = random_star_polygons(5, 17, seed=12, radius=(0.01, 0.2)) + [0.3, -0.1]
+    few = polygon_moments(polys, order=6)
+    monkeypatch.setattr(moments, "_FEW", 0)
+    many = polygon_moments(polys, order=6)
+    np.testing.assert_allclose(few.m, many.m, rtol=1e-12, atol=1e-22)
+    np.testing.assert_allclose(few.mu, many.mu, rtol=1e-11, atol=1e-24)

@@ -411,6 +411,40 @@ def _polygon_local_moments(ax: np.ndarray, ay: np.ndarray, order: int) -> np.nda
     return out
 
 
+_FEW = 8  # up to this many polygons, the few-call quadrature path is faster
+
+
+@lru_cache(maxsize=16)
+def _edge_quadrature(order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights on [0, 1], exact for polynomials of degree order + 1."""
+    nodes, weights = np.polynomial.legendre.leggauss((order + 3) // 2)
+    return (nodes + 1.0) / 2.0, weights / 2.0
+
+
+def _polygon_local_moments_few(local: np.ndarray, order: int) -> np.ndarray:
+    """Batch-last moments (order+1, order+1, N) of a few polygons (N, V, 2), in a few calls.
+
+    Green's theorem, m_pq = 1/(p+1) closed-integral of x^(p+1) y^q dy: along each edge the
+    integrand is a polynomial of degree p + q + 1 in the edge parameter, integrated exactly by
+    Gauss-Legendre quadrature; all moments are then one matrix product of power tables.
+    """
+    nodes, weights = _edge_quadrature(order)
+    nxt = np.roll(local, -1, axis=1)
+    x = (local[..., 0, None] + (nxt[..., 0] - local[..., 0])[..., None] * nodes).reshape(
+        len(local), -1
+    )
+    y = (local[..., 1, None] + (nxt[..., 1] - local[..., 1])[..., None] * nodes).reshape(
+        len(local), -1
+    )
+    w = ((nxt[..., 1] - local[..., 1])[..., None] * weights).reshape(len(local), -1)
+    n = order + 1
+    x_pow = np.cumprod(np.broadcast_to(x[..., None], x.shape + (n,)), axis=-1)  # x^1..x^n
+    y_pow = np.cumprod(np.broadcast_to(y[..., None], y.shape + (n,)), axis=-1)
+    y_pow = np.concatenate([np.ones(y.shape + (1,)), y_pow[..., :-1]], axis=-1)  # y^0..y^(n-1)
+    m = np.swapaxes(x_pow * (w[..., None] / np.arange(1, n + 1)), -1, -2) @ y_pow
+    return np.moveaxis(m * order_mask(order), 0, -1)
+
+
 def polygon_moments(vertices, order: int = 5, check: bool = True) -> Moments:
     """Exact moments of polygons in normalized image coordinates (Green's theorem).
 
@@ -436,12 +470,15 @@ def polygon_moments(vertices, order: int = 5, check: bool = True) -> Moments:
     n = verts.shape[0]
     vmask = np.arange(verts.shape[1])[None, :] < counts[:, None]
     origin = (verts * vmask[..., None]).sum(axis=1) / counts[:, None]
-    m_local = np.empty((order + 1, order + 1, n))  # batch-last
-    for s in range(0, n, _CHUNK):
-        local = verts[s : s + _CHUNK] - origin[s : s + _CHUNK, None, :]
-        ax = np.ascontiguousarray(local[..., 0].T)
-        ay = np.ascontiguousarray(local[..., 1].T)
-        m_local[..., s : s + _CHUNK] = _polygon_local_moments(ax, ay, order)
+    if n <= _FEW:
+        m_local = _polygon_local_moments_few(verts - origin[:, None, :], order)
+    else:
+        m_local = np.empty((order + 1, order + 1, n))  # batch-last
+        for s in range(0, n, _CHUNK):
+            local = verts[s : s + _CHUNK] - origin[s : s + _CHUNK, None, :]
+            ax = np.ascontiguousarray(local[..., 0].T)
+            ay = np.ascontiguousarray(local[..., 1].T)
+            m_local[..., s : s + _CHUNK] = _polygon_local_moments(ax, ay, order)
     area = m_local[0, 0]
     if check:
         centred = (verts - origin[:, None, :]) * vmask[..., None]
