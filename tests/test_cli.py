@@ -146,10 +146,15 @@ def test_installed_entry_point_runs():
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
 
 
-def test_demo_runs_and_reports_the_finite_difference_check():
+def test_demo_runs_and_reports_the_finite_difference_check(monkeypatch):
+    import momentvs.demo as demo
+
+    monkeypatch.setattr(demo, "DEMO_DURATION_S", 1.0)  # the comparison itself: a short run
+    monkeypatch.setattr(demo, "DEMO_POSES", ("A",))
     result = invoke("demo")
     assert result.exit_code == 0
     assert "pose A" in result.stdout and "finite differences" in result.stdout
+    assert "liu vs pbvs" in result.stdout and "thesis Liu" in result.stdout
 
 
 def test_importing_the_core_does_not_import_torch_or_cv2():

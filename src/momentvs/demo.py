@@ -1,9 +1,12 @@
-"""`momentvs demo`: the features and interaction matrices of the built-in target, checked live.
+"""`momentvs demo`: the main job on built-in defaults.
 
-The D415 (640x480) looks at the targeting pin from the desired pose and from the thesis'
-initial pose A (Table 5.10). For each view the demo prints every feature with its interaction
-matrix for the tilted plane, and the worst relative disagreement between L v and a central
-finite difference of the feature under a small camera motion (eq. 2.10).
+1. The D415 (640x480) looks at the targeting pin from the thesis' initial pose A (Table 5.10);
+   the demo prints every feature with its interaction matrix for the tilted plane, and the worst
+   relative disagreement between L v and a central finite difference of the feature under a
+   small camera motion (eq. 2.10).
+2. A comparison as in thesis 5.6: Liu's features against the best other method available here
+   (PBVS) from poses A-C, free-flying camera, clean rendered frames through the image pipeline,
+   printed as Tables 5.12-5.14 with the thesis' Liu figures beside ours.
 """
 
 from __future__ import annotations
@@ -16,7 +19,6 @@ from .sim.render import camera_from_target, exact_moments
 
 # Table 5.10 (mm, deg): the desired pose and initial pose A
 VIEWS = {
-    "desired (307.5, 0, 300, 180, 0, 0)": (307.5, 0.0, 300.0, 180.0, 0.0, 0.0),
     "pose A (314.05, 37.05, 413.32, 166.21, -11.40, -16.25)": (
         314.05,
         37.05,
@@ -50,7 +52,12 @@ def finite_difference_check(T_base_cam, target="pin", step=1e-6, seed=0) -> floa
     return worst
 
 
-def run_demo(target: str = "pin") -> None:
+DEMO_METHODS = ("liu", "pbvs")
+DEMO_POSES = ("A", "B", "C")
+DEMO_DURATION_S = 40.0
+
+
+def run_demo(target: str = "pin", servo: bool = True) -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -80,3 +87,24 @@ def run_demo(target: str = "pin") -> None:
             f"  target {depth * 1e3:.0f} mm in front of the camera; every interaction matrix "
             f"agrees with finite differences of camera motion to {err:.1e} (relative)\n"
         )
+    if servo:
+        _servo_comparison(console, target)
+
+
+def _servo_comparison(console, target: str) -> None:
+    from .cli_servo import _print_compare
+    from .control.experiments import SimConfig, compare, load_thesis_tables
+
+    console.print(
+        f"[bold]Servoing[/bold] {' vs '.join(DEMO_METHODS)} from poses {', '.join(DEMO_POSES)}: "
+        f"free camera, clean rendered frames, {DEMO_DURATION_S:.0f} s at 30 Hz"
+    )
+    base = SimConfig(robot="free", frames="render", duration_s=DEMO_DURATION_S, target=target)
+    done = []
+
+    def progress(label):
+        done.append(label)
+        console.print(f"  run {len(done)}/{len(DEMO_METHODS) * len(DEMO_POSES)}: {label}")
+
+    result = compare(DEMO_METHODS, DEMO_POSES, base, None, load_thesis_tables(), progress)
+    _print_compare(result, DEMO_METHODS, DEMO_POSES)

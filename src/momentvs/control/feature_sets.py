@@ -322,6 +322,7 @@ FEATURE_SETS: dict[str, MomentFeatureSet | PBVSFeatureSet] = {
         ("xn", "yn", "an", "c1", "c2", "alpha"),
         _TAHRI_CHAUMETTE_GAINS,
         description="Tahri & Chaumette 2005 normalized centroid/area, invariant ratios c1, c2",
+        interaction="desired",  # converges from all of A-E (free camera); current L loses C
     ),
     "chaumette": MomentFeatureSet(
         "chaumette",
