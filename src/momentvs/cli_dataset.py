@@ -1,0 +1,208 @@
+"""``momentvs dataset ...``: generate, record, clean, split and inspect data sets (thesis 3.4).
+
+``dataset_app`` is a typer app; ``momentvs.cli`` registers it as ``momentvs dataset``. Bad
+input exits with status 2 and one line ``error: ...``; long work shows a progress bar on
+stderr.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+from pathlib import Path
+
+import typer
+
+from .errors import InputError
+
+__all__ = ["dataset_app"]
+
+dataset_app = typer.Typer(
+    help="Moment/pose data sets: generate, record, clean, split, info (thesis 3.4).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+
+def _fail(exc: Exception) -> None:
+    typer.echo(f"error: {exc}", err=True)
+    raise typer.Exit(code=2)
+
+
+@contextmanager
+def _progress(total: int, what: str):
+    """A rich progress bar on stderr; yields ``advance(k)``."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    with Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(what, total=total)
+        yield lambda k: bar.advance(task, k)
+
+
+@dataset_app.command("generate")
+def generate_command(
+    n: int = typer.Option(..., "--n", help="Number of samples."),
+    out: Path = typer.Option(..., "--out", help="Output .npz file."),
+    seed: int = typer.Option(0, "--seed", help="Master seed."),
+    camera: str = typer.Option("d415-640x480", "--camera", help="Camera preset."),
+    target: str = typer.Option("pin", "--target", help="Shipped target name or a JSON file."),
+    profile: str = typer.Option("clean", "--profile", help="Render profile: clean or realistic."),
+    exact: bool = typer.Option(
+        False, "--exact/--render", help="Exact outline moments, or render + pipeline (default)."
+    ),
+    workers: int = typer.Option(1, "--workers", help="Processes (the result does not change)."),
+    chunk_size: int | None = typer.Option(
+        None, "--chunk-size", help="Samples per chunk (default 2048 rendered, 16384 exact)."
+    ),
+    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted run."),
+) -> None:
+    """Random poses of Table 3.2 -> frames -> moments (thesis 3.4), written as .npz."""
+    from .learn.dataset import generate
+
+    try:
+        if out.suffix != ".npz":
+            raise InputError(f"--out must name a .npz file, got {str(out)!r}")
+        with _progress(max(n, 0), "generating") as advance:
+            s = generate(out, n, seed=seed, camera=camera, target=target, profile=profile,
+                         mode="exact" if exact else "render", workers=workers,
+                         chunk_size=chunk_size, resume=resume, progress=advance)  # fmt: skip
+    except InputError as exc:
+        _fail(exc)
+    except KeyboardInterrupt:
+        typer.echo(f"interrupted: finished chunks are kept in {out}.parts; rerun with --resume",
+                   err=True)  # fmt: skip
+        raise typer.Exit(code=130) from None
+    reasons = ", ".join(f"{k} {v}" for k, v in s.counts.items())
+    typer.echo(
+        f"wrote {s.path}: {s.n} samples, {s.n_valid} valid, {s.n - s.n_valid} invalid "
+        f"({reasons}); chunks computed {s.chunks_done}, reused {s.chunks_reused}"
+    )
+
+
+@dataset_app.command("record")
+def record_command(
+    goals: int = typer.Option(..., "--goals", help="Number of random goal poses to visit."),
+    out: Path = typer.Option(..., "--out", help="Output .npz file."),
+    seed: int = typer.Option(0, "--seed"),
+    camera: str = typer.Option("d415-640x480", "--camera", help="Camera preset."),
+    target: str = typer.Option("pin", "--target", help="Shipped target name or a JSON file."),
+    profile: str = typer.Option("realistic", "--profile", help="Render profile of the sim."),
+    noise_deg: float = typer.Option(0.0, "--joint-noise-deg", help="Joint reading noise."),
+    max_steps: int = typer.Option(300, "--max-steps", help="Frames per motion at most."),
+) -> None:
+    """Drive the (simulated) robot between random poses and record valid frames (3.4)."""
+    import math
+
+    from .learn.dataset import save_dataset
+    from .learn.record import record, simulated_recorder
+
+    try:
+        if out.suffix != ".npz":
+            raise InputError(f"--out must name a .npz file, got {str(out)!r}")
+        if not out.parent.exists():
+            raise InputError(f"output folder does not exist: {out.parent}")
+        robot, pipe, sampler = simulated_recorder(target, camera, profile, seed,
+                                                  math.radians(noise_deg))  # fmt: skip
+        with _progress(max(goals, 0), "recording") as advance:
+            ds, s = record(robot, pipe, sampler, goals, seed=seed, max_steps=max_steps,
+                           progress=advance)  # fmt: skip
+        ds.meta.update(profile=profile, camera=camera)
+        save_dataset(ds, out)
+    except InputError as exc:
+        _fail(exc)
+    skipped = ", ".join(f"{k} {v}" for k, v in s.skipped.items())
+    typer.echo(f"wrote {out}: {s.kept} samples from {s.frames} frames of {s.goals} motions "
+               f"({s.unreachable} unreachable goals redrawn; skipped: {skipped})")  # fmt: skip
+
+
+@dataset_app.command("clean")
+def clean_command(
+    src: Path = typer.Argument(..., help="Input data set (.npz)."),
+    out: Path = typer.Option(..., "--out", help="Output .npz file."),
+    method: str = typer.Option("auto", "--method", help="DBSCAN: auto, dbscan or local."),
+    drop_invalid: bool = typer.Option(False, "--drop-invalid", help="Also drop invalid samples."),
+) -> None:
+    """Remove outliers flagged by both IQR (1.5) and DBSCAN (MinPts 4, eps 1), thesis 3.4.1."""
+    from .learn.clean import clean
+    from .learn.dataset import load_dataset, save_dataset
+
+    try:
+        if out.suffix != ".npz":
+            raise InputError(f"--out must name a .npz file, got {str(out)!r}")
+        if not out.parent.exists():
+            raise InputError(f"output folder does not exist: {out.parent}")
+        ds = load_dataset(src)
+        cleaned, rep, _ = clean(ds, method=method, drop_invalid=drop_invalid, n_jobs=-1)
+        save_dataset(cleaned, out)
+    except InputError as exc:
+        _fail(exc)
+    for line in rep.lines():
+        typer.echo(line)
+    typer.echo(f"wrote {out}")
+
+
+@dataset_app.command("split")
+def split_command(
+    files: list[Path] = typer.Argument(..., help="Synthetic data sets (thesis rule) or any."),
+    out_dir: Path = typer.Option(..., "--out-dir", help="Folder for train/val/test .npz."),
+    real: list[Path] = typer.Option([], "--real", help="Real (recorded) data set; repeatable."),
+    rule: str = typer.Option("thesis", "--rule", help="thesis or random."),
+    fractions: str = typer.Option("0.8,0.1,0.1", "--fractions", help="Random rule: t,v,t."),
+    by_segment: bool = typer.Option(False, "--by-segment", help="Keep recorded motions whole."),
+    seed: int = typer.Option(0, "--seed"),
+) -> None:
+    """Split into train/val/test: the thesis' rule (3.4) or a plain random split."""
+    from .learn.dataset import concat, load_dataset, save_dataset
+    from .learn.split import random_split, thesis_split
+
+    try:
+        if not out_dir.is_dir():
+            raise InputError(f"--out-dir is not a folder: {out_dir}")
+        syn = [load_dataset(f) for f in files]
+        rl = [load_dataset(f) for f in real]
+        if rule == "thesis":
+            parts = thesis_split(syn, rl, seed=seed, by_segment=by_segment)
+        elif rule == "random":
+            try:
+                fr = [float(v) for v in fractions.split(",")]
+            except ValueError:
+                raise InputError(f"--fractions must be three numbers, got {fractions!r}") from None
+            parts = random_split(concat(syn + rl), fr, seed=seed)
+        else:
+            raise InputError(f"--rule must be thesis or random, got {rule!r}")
+        for name, ds in parts.items():
+            save_dataset(ds, out_dir / f"{name}.npz")
+    except InputError as exc:
+        _fail(exc)
+    typer.echo(", ".join(f"{k} {v.n}" for k, v in parts.items()) + f" samples in {out_dir}")
+
+
+@dataset_app.command("info")
+def info_command(
+    src: Path = typer.Argument(..., help="Data set (.npz)."),
+    plot: Path | None = typer.Option(None, "--plot", help="Write a histogram figure (.png)."),
+) -> None:
+    """Counts, invalid reasons and the range of each pose element (like Table 5.4)."""
+    from .learn.dataset import load_dataset
+    from .learn.info import plot_histograms, summarize, summary_lines
+
+    try:
+        ds = load_dataset(src)
+        lines = summary_lines(summarize(ds))
+        if plot is not None:
+            plot_histograms(ds, plot)
+    except InputError as exc:
+        _fail(exc)
+    for line in lines:
+        typer.echo(line)
+    if plot is not None:
+        typer.echo(f"wrote {plot}")

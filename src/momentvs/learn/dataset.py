@@ -1,0 +1,710 @@
+"""Moment/pose data sets (thesis 3.4): generation in simulation, the ``.npz`` schema, loading.
+
+Schema (``momentvs-dataset``, :data:`SCHEMA_VERSION` 1), plain arrays, SI units, loadable with
+``np.load(path, allow_pickle=False)``:
+
+=============== =============== ===========================================================
+field           shape, dtype    meaning
+=============== =============== ===========================================================
+camera_pose     (N, 4, 4) f8    camera in the base (world) frame [m]
+target_pose     (4, 4) or       target frame in the base frame (origin at the outline's
+                (N, 4, 4) f8    centroid)
+outline         (K, 2) f8       target outline [m] in its own z = 0 plane
+intrinsics      (4,) f8         fx, fy, cx, cy [px]
+image_size      (2,) i8         width, height [px]
+m, mu           (N, 6, 6) f8    raw moments m[i, j] = m_ij and central moments, normalized
+                                image coordinates (eqs. 2.15-2.16); NaN for invalid samples
+plane           (N, 3) f8       (A, B, C) of 1/Z = A x + B y + C (eq. 2.29)
+pose            (N, 6) f8       camera pose as the thesis prints it (mm, deg; rx in [0, 360))
+area_px         (N,) f8         area of the target's contour [px^2] (exact path: polygon's)
+valid           (N,) bool       the thesis' validity (one contour > 500 px, 10 px margin)
+reason          (N,) u1         code into ``reason_names`` (:data:`REASONS`)
+segment         (N,) i4         optional: motion index of recorded data (:mod:`.record`)
+synthetic       (N,) bool       optional: per-sample origin in merged files (:mod:`.split`)
+=============== =============== ===========================================================
+
+Metadata, 0-d arrays: ``format``, ``schema_version``, ``software_version``, ``source``
+(``render``, ``exact``, ``record`` or ``merged``), ``profile``, ``seed``, ``target_name``,
+``camera``, ``chunk_size``; and ``reason_names`` (R,) str.
+
+Generation is chunked: chunk ``k`` of ``chunk_size`` samples draws its poses and its renderer
+noise from ``SeedSequence(seed, spawn_key=(k,))``, so the result depends on the seed (and the
+chunk size) only, not on ``--workers``. Each finished chunk is written atomically to
+``OUT.parts/`` next to a manifest of the settings; ``resume=True`` skips the chunks already
+there (an unreadable one is recomputed) and the parts are finally streamed into ``OUT`` (its
+arrays are written chunk by chunk, never held in memory together) and removed.
+
+Invalid samples (rendered path) keep their pose, plane and reason; their moments are NaN.
+In the realistic profile the renderer perturbs each pose slightly (robot inaccuracy); the
+stored ``camera_pose`` is the commanded one, as a robot's reading would be.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import shutil
+import zipfile
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..camera import Intrinsics, camera_preset, plane_coefficients
+from ..errors import InputError
+from ..geometry import pose_to_thesis
+from ..moments import polygon_moments
+from ..sim.render import DEFAULT_TARGET_POSE, PROFILES
+from ..sim.targets import Target, load_target
+from .sampler import MARGIN_PX, PoseSampler, outline_in_camera
+
+__all__ = [
+    "FORMAT",
+    "REASONS",
+    "SCHEMA_VERSION",
+    "Dataset",
+    "GenerateSummary",
+    "compute_chunk",
+    "concat",
+    "exact_samples",
+    "generate",
+    "load_dataset",
+    "save_dataset",
+]
+
+FORMAT = "momentvs-dataset"
+SCHEMA_VERSION = 1
+ORDER = 5
+#: Reason codes (``reason`` field) = the pipeline's verdicts, in this order.
+REASONS = ("ok", "target_lost", "several_blobs", "at_border")
+MIN_AREA_PX = 500.0
+DEFAULT_CHUNK = {"render": 2048, "exact": 16384}
+_META_STR = ("format", "software_version", "source", "profile", "target_name", "camera")
+_META_INT = ("schema_version", "seed", "chunk_size")
+
+
+def _field_specs(n: int | None) -> dict[str, tuple[str, tuple]]:
+    """Required per-file fields: name -> (dtype kind(s), shape with None for N)."""
+    return {
+        "camera_pose": ("f", (n, 4, 4)),
+        "outline": ("f", (None, 2)),
+        "intrinsics": ("f", (4,)),
+        "image_size": ("iu", (2,)),
+        "m": ("f", (n, ORDER + 1, ORDER + 1)),
+        "mu": ("f", (n, ORDER + 1, ORDER + 1)),
+        "plane": ("f", (n, 3)),
+        "pose": ("f", (n, 6)),
+        "area_px": ("f", (n,)),
+        "valid": ("b", (n,)),
+        "reason": ("iu", (n,)),
+    }
+
+
+PER_SAMPLE = ("camera_pose", "m", "mu", "plane", "pose", "area_px", "valid", "reason")
+OPTIONAL_PER_SAMPLE = ("segment", "synthetic")
+
+
+@dataclass
+class Dataset:
+    """A loaded (or built) data set: per-sample arrays, per-file arrays and metadata.
+
+    Per-sample fields are attributes-by-key: ``ds["m"]``, ``ds.n``; ``meta`` holds the
+    scalar metadata (``source``, ``profile``, ``seed``, ...).
+    """
+
+    arrays: dict[str, np.ndarray]
+    meta: dict = field(default_factory=dict)
+    path: str = "<memory>"
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.arrays[key]
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.arrays
+
+    @property
+    def n(self) -> int:
+        return int(self.arrays["camera_pose"].shape[0])
+
+    def __len__(self) -> int:
+        return self.n
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        fx, fy, cx, cy = (float(v) for v in self.arrays["intrinsics"])
+        w, h = (int(v) for v in self.arrays["image_size"])
+        return Intrinsics(fx, fy, cx, cy, w, h)
+
+    @property
+    def reason_names(self) -> tuple[str, ...]:
+        return tuple(self.meta.get("reason_names", REASONS))
+
+    def target_poses(self) -> np.ndarray:
+        """Target pose of every sample, (N, 4, 4)."""
+        Tt = self.arrays["target_pose"]
+        return np.broadcast_to(Tt, (self.n, 4, 4)) if Tt.ndim == 2 else Tt
+
+    def take(self, index) -> Dataset:
+        """The samples ``index`` (indices or a boolean mask), metadata kept."""
+        arrays = dict(self.arrays)
+        for k in PER_SAMPLE + OPTIONAL_PER_SAMPLE:
+            if k in arrays:
+                arrays[k] = arrays[k][index]
+        if arrays["target_pose"].ndim == 3:
+            arrays["target_pose"] = arrays["target_pose"][index]
+        return Dataset(arrays, dict(self.meta), self.path)
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing
+
+
+def _meta_arrays(meta: dict) -> dict[str, np.ndarray]:
+    out = {}
+    for k in _META_STR:
+        out[k] = np.array(str(meta.get(k, "")))
+    for k in _META_INT:
+        out[k] = np.array(int(meta.get(k, 0) if meta.get(k) is not None else -1), dtype=np.int64)
+    out["reason_names"] = np.array(list(meta.get("reason_names", REASONS)))
+    return out
+
+
+def _npy_header(arr_dtype: np.dtype, shape: tuple) -> dict:
+    return {
+        "descr": np.lib.format.dtype_to_descr(np.dtype(arr_dtype)),
+        "fortran_order": False,
+        "shape": tuple(int(s) for s in shape),
+    }
+
+
+def _write_npz_stream(
+    path: Path,
+    fields: dict[str, Callable[[], Iterable[np.ndarray]] | np.ndarray],
+    shapes: dict[str, tuple] | None = None,
+    dtypes: dict[str, np.dtype] | None = None,
+) -> None:
+    """Write an uncompressed .npz whose arrays may come as a stream of row blocks.
+
+    ``fields[name]`` is an array, or a callable returning an iterable of blocks to be
+    concatenated along axis 0 (then ``shapes[name]`` and ``dtypes[name]`` give the total).
+    Written to a temporary name and renamed, so a reader never sees a partial file.
+    """
+    tmp = path.with_name(path.name + ".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for name, value in fields.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as fp:
+                if isinstance(value, np.ndarray):
+                    arr = value if value.ndim == 0 else np.ascontiguousarray(value)
+                    np.lib.format.write_array(fp, arr, allow_pickle=False)
+                    continue
+                np.lib.format.write_array_header_1_0(fp, _npy_header(dtypes[name], shapes[name]))
+                for block in value():
+                    b = np.ascontiguousarray(block, dtype=dtypes[name])
+                    fp.write(b.data.cast("B") if b.size else b"")
+    os.replace(tmp, path)
+
+
+def save_dataset(ds: Dataset, path) -> Path:
+    """Write a :class:`Dataset` to ``path`` (.npz, schema of the module docstring)."""
+    path = Path(path)
+    if not path.parent.exists():
+        raise InputError(f"output folder does not exist: {path.parent}")
+    meta = dict(ds.meta)
+    meta.setdefault("format", FORMAT)
+    meta["schema_version"] = SCHEMA_VERSION
+    meta.setdefault("software_version", __version__)
+    fields = {k: np.asarray(v) for k, v in ds.arrays.items()}
+    fields.update(_meta_arrays(meta))
+    _write_npz_stream(path, fields)
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading with validation
+
+
+def _bad(path, msg: str) -> InputError:
+    return InputError(f"{path}: {msg}")
+
+
+def load_dataset(path) -> Dataset:
+    """Load and validate a data set file.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the field for a missing or unreadable file, a file that is not a
+        .npz or not a momentvs data set, a schema version newer than :data:`SCHEMA_VERSION`,
+        a missing field, a field with the wrong shape or dtype, or inconsistent sample counts.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise _bad(path, "no such file")
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+    except OSError as exc:
+        raise _bad(path, f"cannot read ({exc})") from None
+    if magic != b"PK\x03\x04":
+        raise _bad(path, "not a .npz archive (no zip signature): a corrupt or foreign file")
+    try:
+        npz = np.load(path, allow_pickle=False)
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise _bad(path, f"not a readable .npz file ({exc})") from None
+    except ValueError as exc:
+        raise _bad(path, f"not a .npz data set ({exc})") from None
+    if not isinstance(npz, np.lib.npyio.NpzFile):
+        raise _bad(path, "not a .npz archive (a single .npy array)")
+    with npz:
+        names = set(npz.files)
+
+        def read(name: str) -> np.ndarray:
+            try:
+                return npz[name]
+            except ValueError as exc:  # object arrays need pickles
+                raise _bad(path, f"field {name!r} is not a plain array ({exc})") from None
+            except Exception as exc:  # truncated member, CRC error, bad header
+                msg = f"field {name!r} is unreadable ({type(exc).__name__}: {exc})"
+                raise _bad(path, msg) from None
+
+        if "schema_version" not in names or "format" not in names:
+            missing = "schema_version" if "schema_version" not in names else "format"
+            raise _bad(path, f"not a momentvs data set (no field {missing!r})")
+        fmt = read("format")
+        fmt = str(fmt.item()) if fmt.size == 1 else str(fmt)
+        if fmt != FORMAT:
+            raise _bad(path, f"field 'format' is {fmt!r}, expected {FORMAT!r}")
+        try:
+            version = int(read("schema_version").item())
+        except (TypeError, ValueError):
+            raise _bad(path, "field 'schema_version' is not an integer") from None
+        if version > SCHEMA_VERSION:
+            raise _bad(
+                path,
+                f"field 'schema_version' is {version}, newer than this momentvs reads "
+                f"({SCHEMA_VERSION}); upgrade momentvs",
+            )
+        if version < 1:
+            raise _bad(path, f"field 'schema_version' is {version}, expected >= 1")
+        specs = _field_specs(None)
+        for name in list(specs) + ["target_pose"]:
+            if name not in names:
+                raise _bad(path, f"missing field {name!r}")
+        arrays = {name: read(name) for name in list(specs) + ["target_pose"]}
+        for name in OPTIONAL_PER_SAMPLE:
+            if name in names:
+                arrays[name] = read(name)
+        meta = {}
+        for k in _META_STR:
+            meta[k] = str(read(k).item()) if k in names and read(k).size == 1 else ""
+        for k in _META_INT:
+            meta[k] = int(read(k).item()) if k in names and read(k).size == 1 else -1
+        meta["reason_names"] = (
+            tuple(str(s) for s in read("reason_names")) if "reason_names" in names else REASONS
+        )
+    n = arrays["camera_pose"].shape[0] if arrays["camera_pose"].ndim == 3 else None
+    specs = _field_specs(n)
+    specs["target_pose"] = ("f", (4, 4) if arrays["target_pose"].ndim == 2 else (n, 4, 4))
+    specs["segment"] = ("iu", (n,))
+    specs["synthetic"] = ("b", (n,))
+    for name, arr in arrays.items():
+        kinds, shape = specs[name]
+        if arr.dtype.kind not in kinds:
+            raise _bad(path, f"field {name!r} has dtype {arr.dtype}, expected kind {kinds!r}")
+        ok = arr.ndim == len(shape) and all(
+            s is None or s == a for s, a in zip(shape, arr.shape, strict=False)
+        )
+        if not ok:
+            want = tuple("N" if s is None and i == 0 and name != "outline" else s
+                         for i, s in enumerate(shape))  # fmt: skip
+            raise _bad(path, f"field {name!r} has shape {arr.shape}, expected {want}")
+    if arrays["outline"].shape[0] < 3:
+        raise _bad(path, "field 'outline' needs at least 3 vertices")
+    codes = arrays["reason"]
+    if codes.size and int(codes.max()) >= len(meta["reason_names"]):
+        raise _bad(path, f"field 'reason' holds code {int(codes.max())} with no name")
+    return Dataset(arrays, meta, str(path))
+
+
+# ---------------------------------------------------------------------------------------------
+# Generation
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    """Everything that determines a generated data set (the manifest of a run)."""
+
+    n: int
+    seed: int
+    camera: str
+    target: str
+    profile: str
+    mode: str
+    chunk_size: int
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n // self.chunk_size)
+
+    def chunk_len(self, k: int) -> int:
+        return min(self.chunk_size, self.n - k * self.chunk_size)
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in
+                ("n", "seed", "camera", "target", "profile", "mode", "chunk_size")}  # fmt: skip
+
+
+def _check_config(cfg: GenerateConfig) -> tuple[Target, Intrinsics]:
+    if cfg.n < 1:
+        raise InputError(f"--n must be >= 1, got {cfg.n}")
+    if cfg.chunk_size < 1:
+        raise InputError(f"chunk size must be >= 1, got {cfg.chunk_size}")
+    if cfg.mode not in ("render", "exact"):
+        raise InputError(f"mode must be 'render' or 'exact', got {cfg.mode!r}")
+    if cfg.profile not in PROFILES:
+        raise InputError(f"unknown profile {cfg.profile!r}; known: {', '.join(PROFILES)}")
+    return load_target(cfg.target), camera_preset(cfg.camera)
+
+
+def exact_samples(sampler: PoseSampler, T_world_cam: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-sample fields of the exact path for poses (n, 4, 4): no pixels (eqs. 2.15, 2.29).
+
+    The outline is projected for all poses in one matrix product and its moments come from
+    :func:`~momentvs.moments.polygon_moments` (Green's theorem, ``check=False``: the
+    projection of a simple planar polygon in front of the camera stays simple). Validity: the
+    polygon's area in pixels exceeds 500 and its vertices are 10 px inside the image.
+    """
+    K = sampler.intrinsics
+    Tct = sampler.camera_from_target(T_world_cam)
+    X, Y, Z = outline_in_camera(Tct, sampler.target.outline)
+    xy = np.stack([X / Z, Y / Z], axis=-1)
+    mom = polygon_moments(xy, order=ORDER, check=False)
+    area_px = mom.m[:, 0, 0] * (K.fx * K.fy)
+    n = len(T_world_cam)
+    reason = np.zeros(n, np.uint8)
+    reason[area_px <= MIN_AREA_PX] = REASONS.index("target_lost")
+    from .sampler import vertices_in_view
+
+    reason[~vertices_in_view((X, Y, Z), K, MARGIN_PX)] = REASONS.index("at_border")
+    return {
+        "m": mom.m,
+        "mu": mom.mu,
+        "plane": plane_coefficients(Tct[:, :3, 2], Tct[:, :3, 3]),
+        "area_px": area_px,
+        "reason": reason,
+    }
+
+
+_WORKER_CACHE: dict = {}
+
+
+def _tools(cfg: GenerateConfig):
+    """Sampler, renderer and pipeline of a configuration, built once per process."""
+    key = (cfg.camera, cfg.target, cfg.profile, cfg.mode, cfg.seed)
+    tools = _WORKER_CACHE.get(key)
+    if tools is None:
+        target = load_target(cfg.target)
+        sampler = PoseSampler(target, cfg.camera)
+        renderer = pipe = None
+        if cfg.mode == "render":
+            from ..sim.render import Renderer
+            from ..vision import ImagePipeline, PipelineConfig
+
+            # the renderer's cached noise tiles come from the master seed (same in all workers)
+            renderer = Renderer(target, cfg.camera, cfg.profile, seed=[cfg.seed, 2**31])
+            pipe = ImagePipeline(PipelineConfig.for_target(target, tracking=False), cfg.camera)
+        _WORKER_CACHE.clear()
+        tools = _WORKER_CACHE[key] = (sampler, renderer, pipe)
+    return tools
+
+
+def compute_chunk(cfg: GenerateConfig, k: int) -> dict[str, np.ndarray]:
+    """The per-sample arrays of chunk ``k`` (deterministic in ``cfg.seed`` and ``k``)."""
+    sampler, renderer, pipe = _tools(cfg)
+    ss_pose, ss_render = np.random.SeedSequence(cfg.seed, spawn_key=(k,)).spawn(2)
+    n = cfg.chunk_len(k)
+    T, _ = sampler.sample(n, np.random.default_rng(ss_pose))
+    if cfg.mode == "exact":
+        out = exact_samples(sampler, T)
+    else:
+        from ..vision import Verdict
+
+        codes = {v: REASONS.index(v.value) for v in Verdict}
+        renderer.rng = np.random.default_rng(ss_render)
+        pipe.reset()
+        m = np.full((n, ORDER + 1, ORDER + 1), np.nan)
+        mu = np.full_like(m, np.nan)
+        area = np.zeros(n)
+        reason = np.zeros(n, np.uint8)
+        frame = np.empty(renderer.shape, np.uint8)
+        Tt = sampler.target_pose
+        for i in range(n):
+            res = pipe.process(renderer.render(camera_pose=T[i], target_pose=Tt, out=frame))
+            reason[i] = codes[res.reason]
+            area[i] = res.area_px
+            if res.valid:
+                m[i] = res.moments.m
+                mu[i] = res.moments.mu
+        Tct = sampler.camera_from_target(T)
+        out = {
+            "m": m,
+            "mu": mu,
+            "plane": plane_coefficients(Tct[:, :3, 2], Tct[:, :3, 3]),
+            "area_px": area,
+            "reason": reason,
+        }
+    out["camera_pose"] = T
+    out["pose"] = pose_to_thesis(T)
+    out["valid"] = out["reason"] == 0
+    return out
+
+
+@dataclass
+class GenerateSummary:
+    """What :func:`generate` did: counts by reason, chunks computed and reused."""
+
+    path: Path
+    n: int
+    counts: dict[str, int]
+    chunks_done: int
+    chunks_reused: int
+
+    @property
+    def n_valid(self) -> int:
+        return self.counts.get("ok", 0)
+
+
+def _parts_dir(out: Path) -> Path:
+    return out.with_name(out.name + ".parts")
+
+
+def _part_path(parts: Path, k: int) -> Path:
+    return parts / f"chunk-{k:06d}.npz"
+
+
+def _part_ok(p: Path, cfg: GenerateConfig, k: int) -> bool:
+    """Whether a chunk file is complete and readable (an interrupted write is not)."""
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            return all(z[f].shape[0] == cfg.chunk_len(k) for f in PER_SAMPLE)
+    except Exception:
+        return False
+
+
+def _run_chunk(args) -> tuple[int, dict[str, int]]:
+    cfg, k, parts = args
+    out = compute_chunk(cfg, k)
+    p = _part_path(Path(parts), k)
+    tmp = p.with_name(p.name + ".tmp.npz")
+    np.savez(tmp, **out)
+    os.replace(tmp, p)
+    counts = np.bincount(out["reason"], minlength=len(REASONS))
+    return k, {r: int(c) for r, c in zip(REASONS, counts, strict=True)}
+
+
+def _init_worker() -> None:
+    """One thread per worker process: OpenCV's and BLAS's pools would fight over the cores."""
+    try:
+        import cv2
+
+        cv2.setNumThreads(1)
+    except ImportError:  # pragma: no cover
+        pass
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:  # pragma: no cover - optional (comes with scikit-learn)
+        pass
+
+
+def _mp_context():
+    """``forkserver`` where available, else ``spawn``: never ``fork``, which deadlocks a child
+    of a process whose OpenMP / BLAS thread pools are running (e.g. after scikit-learn)."""
+    methods = mp.get_all_start_methods()
+    return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
+
+
+def generate(
+    out,
+    n: int,
+    *,
+    seed: int = 0,
+    camera: str = "d415-640x480",
+    target: str = "pin",
+    profile: str = "clean",
+    mode: str = "render",
+    workers: int = 1,
+    chunk_size: int | None = None,
+    resume: bool = False,
+    progress: Callable[[int], None] | None = None,
+    stop_after_chunks: int | None = None,
+) -> GenerateSummary:
+    """Generate a data set of ``n`` random poses (thesis 3.4) into ``out`` (.npz).
+
+    Parameters
+    ----------
+    out : path
+    n, seed : int
+    camera, target, profile : str
+        Camera preset, target name or JSON path, render profile (``clean``, ``realistic``).
+    mode : "render" or "exact"
+        Render each frame and run the image pipeline, or take the outline's exact moments.
+    workers : int
+        Processes; the result does not depend on it.
+    chunk_size : int, optional
+        Samples per chunk (default 2048 rendered, 16384 exact); part of the result's identity.
+    resume : bool
+        Continue an interrupted run from ``out.parts/``.
+    progress : callable, optional
+        Called with the number of samples of every finished chunk.
+    stop_after_chunks : int, optional
+        Stop (raising KeyboardInterrupt) after this many new chunks: simulates an interruption.
+    """
+    out = Path(out)
+    if workers < 1:
+        raise InputError(f"--workers must be >= 1, got {workers}")
+    cfg = GenerateConfig(int(n), int(seed), camera, str(target), profile, mode,
+                         int(chunk_size or DEFAULT_CHUNK.get(mode, 2048)))  # fmt: skip
+    tgt, _ = _check_config(cfg)
+    if not out.parent.exists():
+        raise InputError(f"output folder does not exist: {out.parent}")
+    parts = _parts_dir(out)
+    manifest = parts / "manifest.json"
+    if parts.exists():
+        if not resume:
+            raise InputError(f"{parts} holds an unfinished run; pass --resume or delete it")
+        try:
+            old = json.loads(manifest.read_text())
+        except (OSError, json.JSONDecodeError):
+            raise InputError(f"{manifest}: missing or unreadable; delete {parts}") from None
+        if old != cfg.as_dict():
+            diff = ", ".join(f"{k} {old.get(k)!r} -> {v!r}" for k, v in cfg.as_dict().items()
+                             if old.get(k) != v)  # fmt: skip
+            raise InputError(f"cannot resume {parts}: settings differ ({diff})")
+    else:
+        parts.mkdir()
+        manifest.write_text(json.dumps(cfg.as_dict()))
+    todo, reused = [], 0
+    counts = dict.fromkeys(REASONS, 0)
+    for k in range(cfg.n_chunks):
+        p = _part_path(parts, k)
+        if p.exists() and _part_ok(p, cfg, k):
+            reused += 1
+            with np.load(p, allow_pickle=False) as z:
+                c = np.bincount(z["reason"], minlength=len(REASONS))
+            for r, v in zip(REASONS, c, strict=True):
+                counts[r] += int(v)
+            if progress:
+                progress(cfg.chunk_len(k))
+        else:
+            todo.append(k)
+    done = 0
+    jobs = [(cfg, k, str(parts)) for k in todo]
+    pool = _mp_context().Pool(workers, _init_worker) if workers > 1 and len(jobs) > 1 else None
+    try:
+        it = pool.imap_unordered(_run_chunk, jobs) if pool else map(_run_chunk, jobs)
+        for k, c in it:
+            for r, v in c.items():
+                counts[r] += v
+            done += 1
+            if progress:
+                progress(cfg.chunk_len(k))
+            if stop_after_chunks is not None and done >= stop_after_chunks and done < len(jobs):
+                raise KeyboardInterrupt
+    finally:
+        if pool:
+            pool.terminate()
+            pool.join()
+    _merge(out, parts, cfg, tgt)
+    shutil.rmtree(parts)
+    return GenerateSummary(out, cfg.n, counts, done, reused)
+
+
+def _merge(out: Path, parts: Path, cfg: GenerateConfig, target: Target) -> None:
+    """Stream the chunk files into ``out``, field by field (module docstring)."""
+    files = [_part_path(parts, k) for k in range(cfg.n_chunks)]
+    with np.load(files[0], allow_pickle=False) as z:
+        first = {f: z[f] for f in PER_SAMPLE}
+
+    def blocks(name):
+        def gen():
+            for f in files:
+                with np.load(f, allow_pickle=False) as z:
+                    yield z[name]
+
+        return gen
+
+    K = camera_preset(cfg.camera)
+    meta = {
+        "format": FORMAT,
+        "schema_version": SCHEMA_VERSION,
+        "software_version": __version__,
+        "source": cfg.mode,
+        "profile": cfg.profile if cfg.mode == "render" else "none",
+        "seed": cfg.seed,
+        "target_name": target.name,
+        "camera": cfg.camera,
+        "chunk_size": cfg.chunk_size,
+    }
+    fields: dict = {f: blocks(f) for f in PER_SAMPLE}
+    fields.update({
+        "target_pose": DEFAULT_TARGET_POSE.copy(),
+        "outline": target.outline.copy(),
+        "intrinsics": np.array([K.fx, K.fy, K.cx, K.cy]),
+        "image_size": np.array([K.width, K.height], dtype=np.int64),
+    })  # fmt: skip
+    fields.update(_meta_arrays(meta))
+    shapes = {f: (cfg.n,) + first[f].shape[1:] for f in PER_SAMPLE}
+    dtypes = {f: first[f].dtype for f in PER_SAMPLE}
+    _write_npz_stream(out, fields, shapes, dtypes)
+
+
+# ---------------------------------------------------------------------------------------------
+# Merging
+
+
+def concat(datasets: list[Dataset], synthetic: list[bool] | None = None) -> Dataset:
+    """Concatenate data sets of the same camera and target (for splits).
+
+    ``target_pose`` becomes per-sample when the files differ; ``synthetic`` (one flag per
+    input) adds the per-sample ``synthetic`` field.
+    """
+    if not datasets:
+        raise InputError("nothing to concatenate")
+    ref = datasets[0]
+    for d in datasets[1:]:
+        for key in ("intrinsics", "image_size", "outline"):
+            a, b = ref[key], d[key]
+            if a.shape != b.shape or not np.allclose(a, b):
+                raise InputError(f"cannot merge {ref.path} and {d.path}: field {key!r} differs")
+    arrays = {k: np.concatenate([d[k] for d in datasets]) for k in PER_SAMPLE}
+    tps = [d["target_pose"] for d in datasets]
+    if all(t.ndim == 2 and np.array_equal(t, tps[0]) for t in tps):
+        arrays["target_pose"] = tps[0]
+    else:
+        arrays["target_pose"] = np.concatenate([d.target_poses() for d in datasets])
+    for key in ("intrinsics", "image_size", "outline"):
+        arrays[key] = ref[key]
+    if any("segment" in d for d in datasets):  # -1: not recorded; motions renumbered
+        offs, segs = 0, []
+        for d in datasets:
+            if "segment" in d and d.n:
+                segs.append(d["segment"] + offs)
+                offs += int(d["segment"].max()) + 1
+            else:
+                segs.append(np.full(d.n, -1))
+        arrays["segment"] = np.concatenate(segs).astype(np.int32)
+    if synthetic is not None:
+        arrays["synthetic"] = np.concatenate(
+            [np.full(d.n, bool(s)) for d, s in zip(datasets, synthetic, strict=True)]
+        )
+    elif all("synthetic" in d for d in datasets):
+        arrays["synthetic"] = np.concatenate([d["synthetic"] for d in datasets])
+    meta = dict(ref.meta)
+    if len({d.meta.get("source") for d in datasets}) > 1:
+        meta["source"] = "merged"
+    return Dataset(arrays, meta, "<merged>")
