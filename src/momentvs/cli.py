@@ -12,11 +12,13 @@ import typer
 
 from . import __version__
 from .camera import CAMERA_PRESETS, Intrinsics, camera_preset, parse_intrinsics
+from .cli_dataset import dataset_app
 from .cli_render import render_command
 from .cli_robot import robot_app
 from .cli_servo import compare_command, servo_app, tune_app
 from .errors import InputError
 from .features import EQUATIONS, FEATURE_NAMES, compute_features
+from .io.robot_server import robot_server_command
 from .moments import Moments, mask_moments, polygon_moments
 
 app = typer.Typer(
@@ -248,6 +250,8 @@ app.command("render")(render_command)
 app.add_typer(servo_app, name="servo")
 app.command("compare")(compare_command)
 app.add_typer(tune_app, name="tune")
+app.add_typer(dataset_app, name="dataset")
+app.command("robot-server")(robot_server_command)
 
 if __name__ == "__main__":  # pragma: no cover
     app()

@@ -74,6 +74,8 @@ class StopReason(enum.Enum):
     ROBOT_FAULT = "robot_fault"  # any other refusal of the robot adapter
     STALLED = "stalled_source"  # no new frame for stall_timeout_s
     SOURCE_ENDED = "source_ended"  # the frame source has no more frames
+    BAD_FRAME = "bad_frame"  # the frame source returned garbage or failed (live runs)
+    INTERRUPTED = "interrupted"  # stopped by the operator (Ctrl-C, live runs)
 
 
 @dataclass(frozen=True, eq=False)
