@@ -106,8 +106,8 @@ class FeatureContext:
         self.a_star = float(a_star)
         self.z_star = float(z_star)
         self.alpha_ref = alpha_ref
-        self._L_raw = raw_interaction_t(moments, self.plane)  # (6, order, order, ...)
-        self._L_mu = central_interaction_t(moments, self.plane)
+        self._L_raw = raw_interaction_t(moments, self.plane, checked=True)  # (6, o, o, ...)
+        self._L_mu = central_interaction_t(moments, self.plane, checked=True)
         self._cache: dict[str, Jet] = {}
 
     def _moment(self, kind: str, i: int, j: int) -> Jet:

@@ -13,6 +13,8 @@ the moments of order n + 1.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from .errors import InputError
@@ -46,11 +48,15 @@ def _shifted(arr_t: np.ndarray, order: int):
     return get
 
 
+@lru_cache(maxsize=32)
 def _grid(order: int, batch_ndim: int):
+    """Index grids i, j and the mask i + j <= order - 1, shaped to broadcast over the batch."""
     shape = (order, order) + (1,) * batch_ndim
     i = np.arange(order, dtype=float).reshape((order, 1) + (1,) * batch_ndim)
     j = np.arange(order, dtype=float).reshape((1, order) + (1,) * batch_ndim)
     mask = order_mask(order - 1).reshape(shape)
+    for a in (i, j):
+        a.flags.writeable = False
     return i, j, mask
 
 
@@ -59,8 +65,9 @@ def _check(moments: Moments) -> None:
         raise InputError("interaction matrices need a Moments instance")
 
 
-def _plane_t(moments: Moments, plane):
-    plane = as_plane(plane, moments.batch_shape)
+def _plane_t(moments: Moments, plane, checked: bool):
+    if not checked:
+        plane = as_plane(plane, moments.batch_shape)
     return plane[..., 0], plane[..., 1], plane[..., 2]
 
 
@@ -69,10 +76,13 @@ def _to_public(L_t: np.ndarray) -> np.ndarray:
     return np.moveaxis(L_t, (0, 1, 2), (-1, -3, -2))
 
 
-def raw_interaction_t(moments: Moments, plane) -> np.ndarray:
-    """Batch-last L_mij, shape (6, order, order, ...): eqs. 2.32-2.33 (point-set variant)."""
+def raw_interaction_t(moments: Moments, plane, checked: bool = False) -> np.ndarray:
+    """Batch-last L_mij, shape (6, order, order, ...): eqs. 2.32-2.33 (point-set variant).
+
+    ``checked``: the plane is already a finite array of shape batch + (3,) (from as_plane).
+    """
     order = moments.order
-    A, B, C = _plane_t(moments, plane)
+    A, B, C = _plane_t(moments, plane, checked)
     m = _shifted(batch_last(moments.m), order)
     i, j, mask = _grid(order, len(moments.batch_shape))
     delta = 0.0 if moments.discrete else 3.0  # the divergence term of eq. 2.22
@@ -135,12 +145,12 @@ def _central_chain_t(moments: Moments, plane) -> np.ndarray:
     return L * mask
 
 
-def central_interaction_t(moments: Moments, plane) -> np.ndarray:
+def central_interaction_t(moments: Moments, plane, checked: bool = False) -> np.ndarray:
     """Batch-last L_muij, shape (6, order, order, ...); see :func:`interaction_central`."""
     if moments.discrete:
         return _central_chain_t(moments, plane)
     order = moments.order
-    A, B, C = _plane_t(moments, plane)
+    A, B, C = _plane_t(moments, plane, checked)
     mu_t = batch_last(moments.mu)
     mu = _shifted(mu_t, order)
     i, j, mask = _grid(order, len(moments.batch_shape))
