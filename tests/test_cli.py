@@ -154,7 +154,7 @@ def test_demo_runs_and_reports_the_finite_difference_check(monkeypatch):
     result = invoke("demo")
     assert result.exit_code == 0
     assert "pose A" in result.stdout and "finite differences" in result.stdout
-    assert "liu vs pbvs" in result.stdout and "thesis Liu" in result.stdout
+    assert "liu vs dnn" in result.stdout and "thesis Liu" in result.stdout
 
 
 def test_importing_the_core_does_not_import_torch_or_cv2():

@@ -109,7 +109,7 @@ def test_table_5_11_defaults():
     assert LIU_GAINS == (0.9, 0.9, 1.0, 1.0, 1.0, 0.3)
     assert get_feature_set("liu").gains == LIU_GAINS
     with pytest.raises(InputError):
-        get_feature_set("dnn")
+        get_feature_set("bogus")
 
 
 # --- structure at the desired pose ------------------------------------------------------------

@@ -41,7 +41,7 @@ def test_servo_sim_json_shape():
 
 
 def test_servo_sim_bad_input_exits_2():
-    for args in (["--pose", "Q"], ["--initial", "1,2,3"], ["--pose", "A", "--method", "dnn"],
+    for args in (["--pose", "Q"], ["--initial", "1,2,3"], ["--pose", "A", "--method", "bogus"],
                  ["--pose", "A", "--robot", "ur5"], [], ["--pose", "A", "--gains", "1,2"],
                  ["--pose", "A", "--initial", "1,2,3,4,5,6"]):  # fmt: skip
         r = runner.invoke(app, ["servo", "sim", *args])

@@ -13,6 +13,8 @@ import typer
 from . import __version__
 from .camera import CAMERA_PRESETS, Intrinsics, camera_preset, parse_intrinsics
 from .cli_dataset import dataset_app
+from .cli_function import evaluate_function_command, train_function_command
+from .cli_learn import evaluate_app, train_app, tune_dnn_command
 from .cli_render import render_command
 from .cli_robot import robot_app
 from .cli_servo import compare_command, servo_app, tune_app
@@ -250,6 +252,11 @@ app.command("render")(render_command)
 app.add_typer(servo_app, name="servo")
 app.command("compare")(compare_command)
 app.add_typer(tune_app, name="tune")
+tune_app.command("dnn")(tune_dnn_command)
+train_app.command("function")(train_function_command)
+evaluate_app.command("function")(evaluate_function_command)
+app.add_typer(train_app, name="train")
+app.add_typer(evaluate_app, name="evaluate")
 app.add_typer(dataset_app, name="dataset")
 app.command("robot-server")(robot_server_command)
 

@@ -60,6 +60,16 @@ def _names(text: str, what: str) -> list[str]:
     return names
 
 
+def _model_dirs(text: str | None):
+    """``--function-models DIR_X,DIR_Y`` -> (DIR_X, DIR_Y), or None."""
+    if text is None:
+        return None
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != 2 or not all(parts):
+        raise InputError(f"--function-models needs DIR_X,DIR_Y, got {text!r}")
+    return tuple(parts)
+
+
 def _base_config(**kw):
     from .control.experiments import SimConfig
 
@@ -91,7 +101,7 @@ def _progress(total: int, label: str, quiet: bool = False):
     return prog, advance
 
 
-_METHOD_HELP = "liu, tahri, chaumette or pbvs"
+_METHOD_HELP = "liu, tahri, chaumette, pbvs, dnn or function"
 _FRAMES_HELP = "render: RGB frames through the image pipeline; exact: exact moments, no pixels"
 
 
@@ -115,6 +125,9 @@ def sim_command(
     seed: int = typer.Option(0, "--seed", help="seed of the realistic profile"),
     interaction: str = typer.Option(
         None, "--interaction", help="current, desired or mean L (default: the set's)"
+    ),
+    function_models: str = typer.Option(
+        None, "--function-models", help="method function: DIR_X,DIR_Y of `train function`"
     ),
     out: Path = typer.Option(None, "--out", help="folder for PNGs, the CSV log and JSON"),
     as_json: bool = typer.Option(False, "--json", help="print the summary as one JSON object"),
@@ -143,7 +156,7 @@ def sim_command(
             duration_s=duration, rate_hz=rate, camera=camera, target=target, profile=profile,
             robot=robot, frames="exact" if exact else frames,
             gains=None if gains is None else _numbers(gains, "--gains"), seed=seed, label=label,
-            interaction=interaction,
+            interaction=interaction, function_models=_model_dirs(function_models),
         )  # fmt: skip
         res = run_sim(cfg)
         files = write_run_outputs(res, out) if out is not None else []

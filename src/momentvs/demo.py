@@ -4,9 +4,10 @@
    the demo prints every feature with its interaction matrix for the tilted plane, and the worst
    relative disagreement between L v and a central finite difference of the feature under a
    small camera motion (eq. 2.10).
-2. A comparison as in thesis 5.6: Liu's features against the best other method available here
-   (PBVS) from poses A-C, free-flying camera, clean rendered frames through the image pipeline,
-   printed as Tables 5.12-5.14 with the thesis' Liu figures beside ours.
+2. A comparison as in thesis 5.6: Liu's features against the DNN pose features (the shipped
+   model) from poses A-C, the simulated Denso, realistic rendered frames through the image
+   pipeline, 100 s at 30 Hz as in the thesis, printed as Tables 5.12-5.14 with the thesis'
+   Liu figures beside ours.
 """
 
 from __future__ import annotations
@@ -52,9 +53,9 @@ def finite_difference_check(T_base_cam, target="pin", step=1e-6, seed=0) -> floa
     return worst
 
 
-DEMO_METHODS = ("liu", "pbvs")
+DEMO_METHODS = ("liu", "dnn")
 DEMO_POSES = ("A", "B", "C")
-DEMO_DURATION_S = 40.0
+DEMO_DURATION_S = 100.0
 
 
 def run_demo(target: str = "pin", servo: bool = True) -> None:
@@ -97,9 +98,15 @@ def _servo_comparison(console, target: str) -> None:
 
     console.print(
         f"[bold]Servoing[/bold] {' vs '.join(DEMO_METHODS)} from poses {', '.join(DEMO_POSES)}: "
-        f"free camera, clean rendered frames, {DEMO_DURATION_S:.0f} s at 30 Hz"
+        f"simulated Denso, realistic rendered frames, {DEMO_DURATION_S:.0f} s at 30 Hz"
     )
-    base = SimConfig(robot="free", frames="render", duration_s=DEMO_DURATION_S, target=target)
+    base = SimConfig(
+        robot="denso",
+        frames="render",
+        profile="realistic",
+        duration_s=DEMO_DURATION_S,
+        target=target,
+    )
     done = []
 
     def progress(label):

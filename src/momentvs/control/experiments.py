@@ -28,7 +28,13 @@ import numpy as np
 
 from ..errors import InputError
 from ..geometry import pose_from_thesis, pose_to_thesis
-from .feature_sets import FEATURE_SETS, PBVSFeatureSet, get_feature_set
+from .feature_sets import (
+    FEATURE_SETS,
+    DNNFeatureSet,
+    FunctionFeatureSet,
+    PBVSFeatureSet,
+    get_feature_set,
+)
 from .law import IBVSLaw
 from .loop import (
     ExactFrameSource,
@@ -68,6 +74,8 @@ ROBOTS = ("denso", "free")
 FRAMES = ("render", "exact")
 TOL_MM, TOL_DEG = 10.0, 3.0  # thesis 5.6: within 1 cm and 3 deg
 _ERR_KEYS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")
+#: Rendered frames of the desired view whose DNN poses are averaged into s* (1 s at 30 Hz).
+DNN_REFERENCE_FRAMES = 30
 
 
 def default_tables_path() -> Path:
@@ -121,6 +129,8 @@ class SimConfig:
     max_angular: float = 0.5
     label: str = ""
     interaction: str | None = None  # None: the set's default ("current", "desired", "mean")
+    dnn_model: str | None = None  # method "dnn": a model folder (None: the shipped model)
+    function_models: tuple[str, str] | None = None  # method "function": rx, ry model folders
 
     def check(self) -> None:
         """Raise InputError for an option out of range."""
@@ -175,10 +185,14 @@ def _reference(fs, cfg: SimConfig, T_desired, intrinsics, target):
         return fs.reference(view.moments, view.plane), None
     renderer = Renderer(target, intrinsics, cfg.profile, seed=cfg.seed + 7919)
     pipe = ImagePipeline(PipelineConfig.for_target(target), intrinsics)
-    res = pipe.process(renderer.render(T_ct))
-    if not res.valid:
-        raise InputError(f"the desired view is not a valid frame ({res.reason.value})")
-    return fs.reference(res.moments, view.plane), pipe
+    frames = DNN_REFERENCE_FRAMES if isinstance(fs, DNNFeatureSet) else 1
+    views = []
+    for _ in range(frames):
+        res = pipe.process(renderer.render(T_ct))
+        if not res.valid:
+            raise InputError(f"the desired view is not a valid frame ({res.reason.value})")
+        views.append(res.moments)
+    return fs.reference(views if frames > 1 else views[0], view.plane), pipe
 
 
 def build_loop(cfg: SimConfig) -> tuple[ServoLoop, dict]:
@@ -196,6 +210,10 @@ def build_loop(cfg: SimConfig) -> tuple[ServoLoop, dict]:
     T0 = pose_from_thesis(*cfg.initial)
     Td = pose_from_thesis(*cfg.desired)
     fs = get_feature_set(cfg.method)
+    if isinstance(fs, DNNFeatureSet) and cfg.dnn_model is not None:
+        fs = replace(fs, model_path=str(cfg.dnn_model))
+    if isinstance(fs, FunctionFeatureSet) and cfg.function_models is not None:
+        fs = replace(fs, models=tuple(str(p) for p in cfg.function_models))
     ref, _ = _reference(fs, cfg, Td, intrinsics, target)
     gains = fs.gains if cfg.gains is None else cfg.gains
     if len(gains) == 1:

@@ -8,6 +8,8 @@ liu         xg, yg, a, sx_liu, sy_liu, alpha              thesis 5.6 (the compar
 tahri       xn, yn, an, c1, c2, alpha                     eq. 2.38, eq. 5.4 [T05]
 chaumette   xg, yg, a, px, py, alpha                      eqs. 2.37, 2.39, 2.45 [C04]
 pbvs        c*t_c, theta-u of c*R_c (pose from solvePnP)  [CH06] (PBVS, s* = 0)
+dnn         c*t_c, theta-u of c*R_c (pose from the DNN)   thesis 5.1, 5.6 (eqs. 5.1-5.3, 5.6)
+function    xg, yg, a, fx, fy, alpha (fx, fy trained)     thesis ch. 4 (eqs. 4.1-4.6)
 ==========  ============================================  =======================================
 
 The desired features ``s*`` (and L*, a*, Z*) are computed once, from the desired view, by
@@ -71,6 +73,7 @@ Hutchinson, "Visual servo control, Part I: basic approaches", IEEE RAM 13(4), 20
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -82,8 +85,12 @@ from ..geometry import invert, skew
 from ..moments import Moments
 
 __all__ = [
+    "DNN_GAINS",
+    "DNNFeatureSet",
     "FEATURE_SETS",
+    "FunctionFeatureSet",
     "LIU_GAINS",
+    "TABLE_5_11_DNN_GAINS",
     "TABLE_5_11_LIU_GAINS",
     "MomentFeatureSet",
     "PBVSFeatureSet",
@@ -308,6 +315,177 @@ class PBVSFeatureSet:
         return self.from_pose(T, ref)
 
 
+#: Table 5.11, DNN row, as printed: on (x, y, z mm, rx, ry, rz deg), read by the arm as mm/s
+#: per mm and rad/s per deg (see "Gains" above).
+TABLE_5_11_DNN_GAINS: tuple[float, ...] = (0.09, 0.09, 0.12, 0.003, 0.003, 0.003)
+#: The same as rates (1/s): translation unchanged, rotation 0.003 rad/s per deg = 0.172 1/s.
+DNN_GAINS: tuple[float, ...] = (0.09, 0.09, 0.12) + (round(0.003 * 180.0 / np.pi, 4),) * 3
+
+
+@dataclass(frozen=True)
+class DNNFeatureSet(MomentFeatureSet):
+    """Pose features from the DNN of thesis ch. 5 (eqs. 5.1-5.3), as a PBVS error.
+
+    The network (:mod:`momentvs.learn.dnn_model`, numpy, loaded on first use from
+    ``model_path`` or the shipped model) predicts the camera pose ``T`` from the moments of
+    each view. The desired view's prediction ``T*`` is the reference, so a bias of the
+    network common to both views cancels. ``s = (c*t_c, theta-u(c*R_c))`` of ``c*T_c = T*^-1
+    T`` with ``s* = 0`` and ``L = blockdiag(c*R_c, L_theta-u)`` (:meth:`PBVSFeatureSet.
+    from_pose`): the thesis' nearly identity L (eqs. 5.3, 5.6) in the camera frame that our
+    loop commands, where the thesis' arm took base-frame rates of (x, y, z, rx, ry, rz). A
+    :class:`MomentFeatureSet` because it is a function of the moments only (the loop feeds it
+    the moments of every frame); the plane is not used.
+    """
+
+    model_path: str | None = None
+
+    @property
+    def angles(self) -> np.ndarray:
+        return np.zeros(6, dtype=bool)
+
+    def with_plane_source(self, plane_source: str) -> DNNFeatureSet:
+        return self
+
+    def model(self):
+        """The :class:`~momentvs.learn.dnn_model.DNNModel` (cached per path)."""
+        return _dnn_model(self.model_path)
+
+    def pose(self, moments: Moments) -> np.ndarray:
+        """Predicted camera pose ``world <- camera`` (4, 4) [m] of one view."""
+        if not isinstance(moments, Moments) or moments.batch_shape != ():
+            raise InputError("a feature set needs the Moments of one view (no batch axis)")
+        p = self.model().predict_moments(moments)
+        if not np.all(np.isfinite(p)):
+            raise InputError("the DNN's pose is not finite (degenerate moments)")
+        return _thesis_pose_matrix(p.tolist())
+
+    def reference(self, moments, plane=None) -> Reference:
+        """s* = 0, L* = I and the desired view's predicted pose (kept as ``T_cam_target``).
+
+        ``moments`` may be a list of several frames of the desired view: their predicted poses
+        are averaged (rotation: the mean matrix projected on SO(3)), so that the noise of one
+        frame's prediction does not become the servo's final error.
+        """
+        views = list(moments) if isinstance(moments, list | tuple) else [moments]
+        if not views:
+            raise InputError("the DNN reference needs at least one view of the desired pose")
+        T_star = np.mean([self.pose(m) for m in views], axis=0)
+        U, _, Vt = np.linalg.svd(T_star[:3, :3])
+        T_star[:3, :3] = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+        pl = np.zeros(3) if plane is None else np.asarray(plane, dtype=float)
+        return Reference(np.zeros(6), np.eye(6), pl, T_cam_target=invert(T_star))
+
+    def measure(self, moments: Moments, ref: Reference, plane=None):
+        """s and L of a view (see the class docstring); ~10 us besides the network."""
+        T = ref.T_cam_target @ self.pose(moments)  # c*T_c = T*^-1 T
+        return _pbvs_error(T)
+
+
+def _pbvs_error(T) -> tuple[np.ndarray, np.ndarray]:
+    """``s = (t, theta-u)`` and ``L = blockdiag(R, L_theta-u)`` of one transform on floats.
+
+    The same as :func:`rotation_log` and :func:`theta_u_interaction` (tested), without
+    numpy's per-call cost on 3x3 arrays; near theta = pi it defers to them.
+    """
+    (r00, r01, r02, t0), (r10, r11, r12, t1), (r20, r21, r22, t2) = T[:3].tolist()
+    th = math.acos(min(1.0, max(-1.0, 0.5 * (r00 + r11 + r22 - 1.0))))
+    w = (r21 - r12, r02 - r20, r10 - r01)
+    if math.pi - th < 1e-6:
+        tu = rotation_log(T[:3, :3])
+        Ltu = theta_u_interaction(tu)
+    else:
+        k = 0.5 if th < 1e-8 else th / (2.0 * math.sin(th))
+        tu = np.array([k * w[0], k * w[1], k * w[2]])
+        if th < 1e-12:
+            Ltu = np.eye(3)
+        else:
+            n = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+            ux, uy, uz = (v / n for v in w)
+            a = 0.5 * th
+            b = 1.0 - (math.sin(th) / th) / (math.sin(a) / a) ** 2
+            # I + a [u]x + b [u]x^2, [u]x^2 = u u^T - I for a unit u
+            Ltu = np.array([
+                [1.0 + b * (ux * ux - 1.0), -a * uz + b * ux * uy, a * uy + b * ux * uz],
+                [a * uz + b * ux * uy, 1.0 + b * (uy * uy - 1.0), -a * ux + b * uy * uz],
+                [-a * uy + b * ux * uz, a * ux + b * uy * uz, 1.0 + b * (uz * uz - 1.0)],
+            ])  # fmt: skip
+    L = np.zeros((6, 6))
+    L[:3, :3] = T[:3, :3]
+    L[3:, 3:] = Ltu
+    return np.array([t0, t1, t2, tu[0], tu[1], tu[2]]), L
+
+
+def _thesis_pose_matrix(p) -> np.ndarray:
+    """``pose_from_thesis`` of one pose (mm, deg) on floats: R = Rx Ry Rz (eq. 3.3 order)."""
+    x, y, z, rx, ry, rz = p
+    cx, sx = math.cos(math.radians(rx)), math.sin(math.radians(rx))
+    cy, sy = math.cos(math.radians(ry)), math.sin(math.radians(ry))
+    cz, sz = math.cos(math.radians(rz)), math.sin(math.radians(rz))
+    return np.array([
+        [cy * cz, -cy * sz, sy, x / 1000.0],
+        [sx * sy * cz + cx * sz, cx * cz - sx * sy * sz, -sx * cy, y / 1000.0],
+        [sx * sz - cx * sy * cz, cx * sy * sz + sx * cz, cx * cy, z / 1000.0],
+        [0.0, 0.0, 0.0, 1.0],
+    ])  # fmt: skip
+
+
+_DNN_CACHE: dict = {}
+
+
+def _dnn_model(path):
+    key = None if path is None else str(path)
+    if key not in _DNN_CACHE:
+        from ..learn.dnn_model import load_model
+
+        _DNN_CACHE[key] = load_model(path)
+    return _DNN_CACHE[key]
+
+
+@dataclass(frozen=True)
+class FunctionFeatureSet(MomentFeatureSet):
+    """Liu's set with sx, sy replaced by trained function features F = A/B (thesis ch. 4).
+
+    ``features`` are ``xg, yg, a, fx, fy, alpha``: fx, fy and their interaction matrices
+    (eqs. 4.1-4.6) come from the models in ``models`` (folders written by ``momentvs train
+    function --axis x`` / ``--axis y``, :mod:`momentvs.learn.function_features`, torch loaded
+    on first use); the others are Liu's (eqs. 2.37, 2.39).
+    """
+
+    models: tuple[str, str] | None = None
+
+    def with_plane_source(self, plane_source: str) -> FunctionFeatureSet:
+        from dataclasses import replace
+
+        return replace(self, plane_source=plane_source)
+
+    def _compute(self, moments, plane, a_star, z_star):
+        if self.models is None:
+            raise InputError(
+                "method 'function' needs trained models: --function-models DIR_X,DIR_Y "
+                "(SimConfig.function_models) from `momentvs train function --axis x|y`"
+            )
+        if not isinstance(moments, Moments) or moments.batch_shape != ():
+            raise InputError("a feature set needs the Moments of one view (no batch axis)")
+        names = ("xg", "yg", "a", "alpha")
+        s, L = stack(compute_features(moments, plane, names, a_star=a_star, z_star=z_star), names)
+        rows = [_function_model(path).evaluate(moments, plane) for path in self.models]
+        s = np.array([s[0], s[1], s[2], float(rows[0][0]), float(rows[1][0]), s[3]])
+        L = np.stack([L[0], L[1], L[2], rows[0][1], rows[1][1], L[3]])
+        return s, L
+
+
+_FUNCTION_CACHE: dict = {}
+
+
+def _function_model(path):
+    key = str(path)
+    if key not in _FUNCTION_CACHE:
+        from ..learn.function_features import load_model
+
+        _FUNCTION_CACHE[key] = load_model(path)[0]
+    return _FUNCTION_CACHE[key]
+
+
 _TAHRI_CHAUMETTE_GAINS = (0.5,) * 6
 
 FEATURE_SETS: dict[str, MomentFeatureSet | PBVSFeatureSet] = {
@@ -332,6 +510,19 @@ FEATURE_SETS: dict[str, MomentFeatureSet | PBVSFeatureSet] = {
         interaction="mean",
     ),
     "pbvs": PBVSFeatureSet(),
+    "dnn": DNNFeatureSet(
+        "dnn",
+        ("tx", "ty", "tz", "tux", "tuy", "tuz"),
+        DNN_GAINS,
+        description="thesis ch. 5: pose from a DNN on moments (shipped model), PBVS error",
+    ),
+    "function": FunctionFeatureSet(
+        "function",
+        ("xg", "yg", "a", "fx", "fy", "alpha"),
+        LIU_GAINS,
+        description="thesis ch. 4: trained F = A/B for rx, ry (SimConfig.function_models), "
+        "Liu's xg, yg, a, alpha",
+    ),
 }
 
 
