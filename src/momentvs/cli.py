@@ -12,6 +12,7 @@ import typer
 
 from . import __version__
 from .camera import CAMERA_PRESETS, Intrinsics, camera_preset, parse_intrinsics
+from .cli_common import fail as _fail
 from .cli_dataset import dataset_app
 from .cli_function import evaluate_function_command, train_function_command
 from .cli_learn import evaluate_app, train_app, tune_dnn_command
@@ -30,12 +31,6 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode=None,  # help texts show brackets literally (JSON shapes)
 )
-
-
-def _fail(message: str) -> None:
-    """Print one line naming the problem and exit with status 2."""
-    typer.echo(f"error: {message}", err=True)
-    raise typer.Exit(code=2)
 
 
 def _version_callback(value: bool) -> None:

@@ -12,22 +12,13 @@ from pathlib import Path
 
 import typer
 
+from .cli_common import fail as _fail
+from .cli_common import sub_app
 from .errors import InputError
 
 __all__ = ["dataset_app"]
 
-dataset_app = typer.Typer(
-    help="Moment/pose data sets: generate, record, clean, split, info (thesis 3.4).",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,
-)
-
-
-def _fail(exc: Exception) -> None:
-    typer.echo(f"error: {exc}", err=True)
-    raise typer.Exit(code=2)
+dataset_app = sub_app("Moment/pose data sets: generate, record, clean, split, info (thesis 3.4).")
 
 
 @contextmanager

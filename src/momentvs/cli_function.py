@@ -13,14 +13,10 @@ from pathlib import Path
 
 import typer
 
+from .cli_common import fail as _fail
 from .errors import InputError
 
 __all__ = ["evaluate_function_command", "train_function_command"]
-
-
-def _fail(message: str) -> None:
-    typer.echo(f"error: {message}", err=True)
-    raise typer.Exit(code=2)
 
 
 def _literature(text: str) -> tuple[str, ...]:

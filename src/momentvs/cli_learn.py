@@ -14,30 +14,15 @@ from pathlib import Path
 
 import typer
 
+from .cli_common import fail as _fail
+from .cli_common import sub_app
 from .errors import InputError
 
 __all__ = ["evaluate_app", "evaluate_dnn_command", "train_app", "train_dnn_command",
            "tune_dnn_command"]  # fmt: skip
 
-train_app = typer.Typer(
-    help="Train learned features (the DNN pose features of thesis ch. 5).",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,
-)
-evaluate_app = typer.Typer(
-    help="Evaluate learned features on a test set (thesis Tables 5.5-5.9).",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,
-)
-
-
-def _fail(exc: Exception) -> None:
-    typer.echo(f"error: {exc}", err=True)
-    raise typer.Exit(code=2)
+train_app = sub_app("Train learned features (the DNN pose features of thesis ch. 5).")
+evaluate_app = sub_app("Evaluate learned features on a test set (thesis Tables 5.5-5.9).")
 
 
 def _layers(text: str | None, what: str):

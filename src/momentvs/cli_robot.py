@@ -13,13 +13,14 @@ import math
 import numpy as np
 import typer
 
+from .cli_common import fail as _fail
+from .cli_common import sub_app
 from .errors import InputError
 from .geometry import pose_from_thesis, pose_to_thesis
 from .robot import pose_error_of, solve_ik, vp6242
 
-robot_app = typer.Typer(
-    help="Kinematics of the Denso VP6242 with its camera (poses in mm/deg, joints in deg).",
-    no_args_is_help=True,
+robot_app = sub_app(
+    "Kinematics of the Denso VP6242 with its camera (poses in mm/deg, joints in deg)."
 )
 
 
@@ -34,11 +35,6 @@ def _numbers(text: str, count: int, what: str) -> np.ndarray:
     if not np.all(np.isfinite(vals)):
         raise InputError(f"{what} must be finite numbers, got {text!r}")
     return vals
-
-
-def _fail(err: Exception) -> None:
-    typer.echo(f"error: {err}", err=True)
-    raise typer.Exit(code=2)
 
 
 @robot_app.command()

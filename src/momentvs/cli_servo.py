@@ -16,27 +16,14 @@ from pathlib import Path
 import numpy as np
 import typer
 
+from .cli_common import fail as _fail
+from .cli_common import sub_app
 from .errors import InputError
 
 __all__ = ["LiveOptions", "compare_command", "run_live", "servo_app", "tune_app"]
 
-servo_app = typer.Typer(
-    help="Servo the simulated arm or free camera with a feature set (thesis 5.6).",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-)
-tune_app = typer.Typer(
-    help="Tune controller gains on simulated runs.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-)
-
-
-def _fail(exc: Exception) -> None:
-    typer.echo(f"error: {exc}", err=True)
-    raise typer.Exit(code=2)
+servo_app = sub_app("Servo the simulated arm or free camera with a feature set (thesis 5.6).")
+tune_app = sub_app("Tune controller gains on simulated runs.")
 
 
 def _numbers(text: str, what: str, counts=None) -> tuple[float, ...]:
