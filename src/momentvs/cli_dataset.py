@@ -21,6 +21,14 @@ __all__ = ["dataset_app"]
 dataset_app = sub_app("Moment/pose data sets: generate, record, clean, split, info (thesis 3.4).")
 
 
+def _check_out(out: Path) -> None:
+    """--out must name a .npz file in an existing folder."""
+    if out.suffix != ".npz":
+        raise InputError(f"--out must name a .npz file, got {str(out)!r}")
+    if not out.parent.exists():
+        raise InputError(f"output folder does not exist: {out.parent}")
+
+
 @contextmanager
 def _progress(total: int, what: str):
     """A rich progress bar on stderr; yields ``advance(k)``."""
@@ -97,10 +105,7 @@ def record_command(
     from .learn.record import record, simulated_recorder
 
     try:
-        if out.suffix != ".npz":
-            raise InputError(f"--out must name a .npz file, got {str(out)!r}")
-        if not out.parent.exists():
-            raise InputError(f"output folder does not exist: {out.parent}")
+        _check_out(out)
         robot, pipe, sampler = simulated_recorder(target, camera, profile, seed,
                                                   math.radians(noise_deg))  # fmt: skip
         with _progress(max(goals, 0), "recording") as advance:
@@ -127,10 +132,7 @@ def clean_command(
     from .learn.dataset import load_dataset, save_dataset
 
     try:
-        if out.suffix != ".npz":
-            raise InputError(f"--out must name a .npz file, got {str(out)!r}")
-        if not out.parent.exists():
-            raise InputError(f"output folder does not exist: {out.parent}")
+        _check_out(out)
         ds = load_dataset(src)
         cleaned, rep, _ = clean(ds, method=method, drop_invalid=drop_invalid, n_jobs=-1)
         save_dataset(cleaned, out)

@@ -37,7 +37,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..camera import Intrinsics, camera_preset, plane_coefficients
+from ..camera import Intrinsics, camera_preset, plane_coefficients, visible
 from ..errors import InputError
 from ..geometry import adjoint, invert
 from ..moments import Moments, polygon_moments
@@ -250,6 +250,15 @@ def _resolve_intrinsics(intrinsics) -> Intrinsics:
     return intrinsics if isinstance(intrinsics, Intrinsics) else camera_preset(intrinsics)
 
 
+def _outline_in_camera(robot, T_world_target, outline):
+    """Robot state, camera <- target transform and the outline in the camera frame (None when
+    any vertex is behind or within 1 mm of the camera plane)."""
+    st = robot.state()
+    T = invert(st.T_world_cam) @ T_world_target
+    pts = outline @ T[:3, :3].T + T[:3, 3]
+    return st, T, None if np.any(pts[:, 2] <= _NEAR) else pts
+
+
 class ExactFrameSource:
     """Exact moments of the target seen from the robot's current pose (no pixels).
 
@@ -279,22 +288,13 @@ class ExactFrameSource:
         self._outline = self.target.outline_points()
 
     def __call__(self) -> Frame:
-        st = self.robot.state()
-        T = invert(st.T_world_cam) @ self.T_world_target
-        pts = self._outline @ T[:3, :3].T + T[:3, 3]
-        if np.any(pts[:, 2] <= _NEAR):
+        st, T, pts = _outline_in_camera(self.robot, self.T_world_target, self._outline)
+        if pts is None:
             return Frame(st.t, verdict=Verdict.TARGET_LOST)
-        K = self.intrinsics
+        if not np.all(visible(pts, self.intrinsics, self.margin)):
+            seen = np.any(visible(pts, self.intrinsics))
+            return Frame(st.t, verdict=Verdict.AT_BORDER if seen else Verdict.TARGET_LOST)
         xy = pts[:, :2] / pts[:, 2:3]
-        u = K.fx * xy[:, 0] + K.cx
-        v = K.fy * xy[:, 1] + K.cy
-        lo = self.margin - 0.5
-        inside = (u >= lo) & (v >= lo) & (u <= K.width - 0.5 - self.margin)
-        inside &= v <= K.height - 0.5 - self.margin
-        if not np.all(inside):
-            in_img = (u >= -0.5) & (v >= -0.5) & (u <= K.width - 0.5) & (v <= K.height - 0.5)
-            verdict = Verdict.AT_BORDER if np.any(in_img) else Verdict.TARGET_LOST
-            return Frame(st.t, verdict=verdict)
         moments = polygon_moments(xy, order=self.order, check=False)
         plane = plane_coefficients(T[:3, 2], T[:3, 3])
         return Frame(st.t, moments=moments, plane=plane, points=xy)
@@ -318,10 +318,8 @@ class RenderFrameSource:
         self._buf = np.empty(renderer.shape, np.uint8)
 
     def __call__(self) -> Frame:
-        st = self.robot.state()
-        T = invert(st.T_world_cam) @ self.T_world_target
-        pts = self._outline @ T[:3, :3].T + T[:3, 3]
-        if np.any(pts[:, 2] <= _NEAR):
+        st, T, pts = _outline_in_camera(self.robot, self.T_world_target, self._outline)
+        if pts is None:
             return Frame(st.t, verdict=Verdict.TARGET_LOST)
         img = self.renderer.render(T, out=self._buf)
         plane = plane_coefficients(T[:3, 2], T[:3, 3])
