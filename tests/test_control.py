@@ -204,3 +204,23 @@ def test_converges_from_small_offset(name, budget):
     steps, e = _servo(name, offset, budget)
     assert steps < budget, (name, e)
     assert converged(e, tol_mm=1.0, tol_deg=0.1)
+
+
+def test_dnn_plane_estimator_is_close_to_the_true_plane():
+    from momentvs.control.feature_sets import DNNPlaneEstimator
+    from momentvs.learn.sampler import PoseSampler
+    from momentvs.sim.render import camera_from_target, exact_moments
+
+    est = DNNPlaneEstimator()
+    T, _ = PoseSampler().sample(40, np.random.default_rng(5))
+    ang, dz, flat = [], [], []
+    for Ti in T:
+        view = exact_moments(camera_from_target(Ti))
+        p, q = est(view.moments), view.plane
+        ang.append(np.degrees(np.arccos(min(1.0, p @ q / np.linalg.norm(p) / np.linalg.norm(q)))))
+        dz.append(abs(1.0 / p[2] - 1.0 / q[2]) * 1e3)
+        flat.append(np.degrees(np.arccos(min(1.0, q[2] / np.linalg.norm(q)))))
+    # measured: 0.29 deg and 0.75 mm median over 500 views
+    assert np.median(ang) < 1.0 and np.median(dz) < 3.0
+    # the desired-pose plane (parallel to the image) is far worse on the same views
+    assert np.median(flat) > 5 * np.median(ang)

@@ -11,8 +11,12 @@ from momentvs.control.experiments import (
     POSES_MM_DEG,
     SimConfig,
     load_thesis_tables,
+    load_tuned,
+    random_initial_poses,
     run_sim,
+    save_tuned,
     wilson_interval,
+    with_tuned,
 )
 from momentvs.errors import InputError
 
@@ -112,6 +116,62 @@ def test_tune_gains_tiny():
     assert r.exit_code == 0, r.output
     res = json.loads(r.stdout)
     assert len(res["best_gains"]) == 6 and set(res["held_out"]) == {"best", "default"}
+
+
+def test_tune_gains_saves_a_tuned_file_that_servo_sim_reads(tmp_path):
+    pytest.importorskip("optuna")
+    f = tmp_path / "tuned.json"
+    args = ["--method", "liu", "--trials", "2", "--train", "1", "--test", "1", "--duration", "3"]
+    args += ["--rate", "10", "--interaction", "desired", "--plane", "dnn"]
+    r = runner.invoke(app, ["tune", "gains", *args, "--save-tuned", str(f), "--json"])
+    assert r.exit_code == 0, r.output
+    best = json.loads(r.stdout)["best_gains"]
+    entry = load_tuned(f)["liu"]
+    assert np.allclose(entry["gains"], best, atol=1e-4)
+    assert entry["interaction"] == "desired" and entry["plane"] == "dnn"
+    cfg = with_tuned(SimConfig(method="liu", duration_s=1, rate_hz=10, robot="free",
+                               frames="exact", tuned=True), f)  # fmt: skip
+    assert cfg.gains == tuple(entry["gains"]) and cfg.interaction == "desired"
+    # explicit settings win over the tuned ones
+    cfg2 = with_tuned(SimConfig(method="liu", interaction="mean", gains=(0.5,)), f)
+    assert cfg2.interaction == "mean" and cfg2.gains == (0.5,)
+    with pytest.raises(InputError, match="no tuned gains for method 'tahri'"):
+        with_tuned(SimConfig(method="tahri"), f)
+    with pytest.raises(InputError, match="cannot read tuned gains"):
+        load_tuned(tmp_path / "missing.json")
+    # a second method is merged, the first kept
+    res = json.loads(r.stdout) | {"method": "tahri", "features": ["xn"] * 6}
+    save_tuned(res, f)
+    assert set(load_tuned(f)) == {"liu", "tahri"}
+
+
+def test_plane_option_is_checked_and_reported():
+    with pytest.raises(InputError, match="unknown plane"):
+        SimConfig(plane="guess").check()
+    base = dict(method="chaumette", initial=POSES_MM_DEG["C"], duration_s=1, rate_hz=10,
+                robot="free", frames="exact")  # fmt: skip
+    assert run_sim(SimConfig(**base)).summary["plane"] == "dnn"  # chaumette's default
+    assert run_sim(SimConfig(**base, plane="true")).summary["plane"] == "true"
+    assert run_sim(SimConfig(**(base | {"method": "pbvs"}))).summary["plane"] == "pose"
+
+
+def test_chaumette_needs_an_estimated_plane_from_pose_c():
+    """With the desired plane in its L, chaumette diverges from C; with the DNN's plane
+    estimate of each view (its default) it converges (free camera, exact moments)."""
+    base = dict(method="chaumette", initial=POSES_MM_DEG["C"], duration_s=20, robot="free",
+                frames="exact")  # fmt: skip
+    assert run_sim(SimConfig(**base)).summary["converged"]
+    assert not run_sim(SimConfig(**base, plane="desired")).summary["converged"]
+
+
+def test_random_initial_poses_come_from_the_data_set_distribution():
+    from momentvs.geometry import pose_from_thesis
+    from momentvs.learn.sampler import PoseSampler
+
+    poses = random_initial_poses(20, seed=3)
+    assert poses == random_initial_poses(20, seed=3) and poses != random_initial_poses(20, 4)
+    T = np.stack([pose_from_thesis(*p) for p in poses])
+    assert np.all(PoseSampler().contains(T, tol=1e-6))
 
 
 def test_poses_table_5_10():

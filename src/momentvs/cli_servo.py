@@ -57,9 +57,25 @@ def _model_dirs(text: str | None):
     return tuple(parts)
 
 
+def _gains(text: str | None) -> dict:
+    """``--gains``: None (the set's defaults), ``tuned`` (the shipped tuned gains, with their
+    interaction and plane unless given) or numbers -> SimConfig fields."""
+    if text is None:
+        return {"gains": None}
+    if text.strip().lower() == "tuned":
+        return {"gains": None, "tuned": True}
+    return {"gains": _numbers(text, "--gains")}
+
+
+_GAINS_HELP = "one gain or one per feature (1/s), or 'tuned' (momentvs tune gains, shipped)"
+_PLANE_HELP = "plane of L: desired, dnn (estimated from the moments) or true (simulator)"
+
+
 def _base_config(**kw):
     from .control.experiments import SimConfig
 
+    if isinstance(kw.get("gains"), str) or kw.get("gains") is None:
+        kw.update(_gains(kw.get("gains")))
     cfg = SimConfig(**kw)
     cfg.check()
     return cfg
@@ -108,11 +124,12 @@ def sim_command(
     robot: str = typer.Option("denso", "--robot", help="denso (simulated arm) or free camera"),
     frames: str = typer.Option("render", "--frames", help=_FRAMES_HELP),
     exact: bool = typer.Option(False, "--exact", help="same as --frames exact"),
-    gains: str = typer.Option(None, "--gains", help="one gain or one per feature (1/s)"),
+    gains: str = typer.Option(None, "--gains", help=_GAINS_HELP),
     seed: int = typer.Option(0, "--seed", help="seed of the realistic profile"),
     interaction: str = typer.Option(
         None, "--interaction", help="current, desired or mean L (default: the set's)"
     ),
+    plane: str = typer.Option(None, "--plane", help=_PLANE_HELP),
     function_models: str = typer.Option(
         None, "--function-models", help="method function: DIR_X,DIR_Y of `train function`"
     ),
@@ -142,8 +159,8 @@ def sim_command(
             method=method, initial=tuple(init), desired=_numbers(desired, "--desired", (6,)),
             duration_s=duration, rate_hz=rate, camera=camera, target=target, profile=profile,
             robot=robot, frames="exact" if exact else frames,
-            gains=None if gains is None else _numbers(gains, "--gains"), seed=seed, label=label,
-            interaction=interaction, function_models=_model_dirs(function_models),
+            gains=gains, seed=seed, label=label, interaction=interaction, plane=plane,
+            function_models=_model_dirs(function_models),
         )  # fmt: skip
         res = run_sim(cfg)
         files = write_run_outputs(res, out) if out is not None else []
@@ -219,6 +236,10 @@ def compare_command(
     interaction: str = typer.Option(
         None, "--interaction", help="current, desired or mean L (default: each set's)"
     ),
+    plane: str = typer.Option(None, "--plane", help=_PLANE_HELP + " (default: each set's)"),
+    gains: str = typer.Option(
+        "default", "--gains", help="default (each set's) or tuned (momentvs tune gains, shipped)"
+    ),
     tables: Path = typer.Option(
         None, "--thesis-tables", help="thesis_tables.json (default ../shared/reference/)"
     ),
@@ -238,10 +259,12 @@ def compare_command(
         ps = [p.upper() for p in _names(poses, "--poses")]
         if random < 0:
             raise InputError(f"--random must be >= 0, got {random}")
+        if gains not in ("default", "tuned"):
+            raise InputError(f"--gains must be default or tuned, got {gains!r}")
         base = _base_config(
             method=ms[0], duration_s=duration, rate_hz=rate, camera=camera, target=target,
             profile=profile, robot=robot, frames="exact" if exact else frames,
-            interaction=interaction,
+            interaction=interaction, plane=plane, tuned=gains == "tuned",
         )  # fmt: skip
         from .control.experiments import POSES_MM_DEG
         from .control.feature_sets import FEATURE_SETS
@@ -321,16 +344,29 @@ def tune_gains_command(
     profile: str = typer.Option("clean", "--profile", help="clean or realistic frames"),
     low: float = typer.Option(0.05, "--low", help="lowest gain (1/s)"),
     high: float = typer.Option(2.0, "--high", help="highest gain (1/s)"),
+    interaction: str = typer.Option(
+        None, "--interaction", help="current, desired or mean L (default: the set's)"
+    ),
+    plane: str = typer.Option(None, "--plane", help=_PLANE_HELP),
     out: Path = typer.Option(None, "--out", help="write tune.json here"),
+    save_tuned: Path = typer.Option(
+        None, "--save-tuned", help="merge the best gains into this tuned-gains JSON file"
+    ),
     as_json: bool = typer.Option(False, "--json", help="print the result as JSON"),
 ) -> None:
-    """Search per-feature gains on training poses (Optuna TPE); report on held-out poses."""
+    """Search per-feature gains on training poses (Optuna TPE); report on held-out poses.
+
+    --save-tuned FILE merges the result (gains, interaction, plane, held-out figures) into a
+    tuned-gains file; the package's own (``momentvs/data/tuned_gains.json``) is what
+    ``--gains tuned`` of ``servo sim`` and ``compare`` reads.
+    """
+    from .control.experiments import save_tuned as write_tuned
     from .control.experiments import tune_gains
 
     try:
         base = _base_config(
             method=method, duration_s=duration, rate_hz=rate, robot=robot, frames=frames,
-            profile=profile,
+            profile=profile, interaction=interaction, plane=plane,
         )  # fmt: skip
         prog, advance = _progress(trials, f"tune {method}")
         with prog:
@@ -338,6 +374,8 @@ def tune_gains_command(
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
             (out / "tune.json").write_text(json.dumps(res, indent=1) + "\n")
+        if save_tuned is not None:
+            write_tuned(res, save_tuned)
     except InputError as exc:
         _fail(exc)
     if as_json:
@@ -384,7 +422,9 @@ class LiveOptions:
     profile: str = "clean"
     seed: int = 0
     gains: tuple[float, ...] | None = None
+    tuned: bool = False  # gains, interaction, plane from the shipped tuned-gains file
     interaction: str | None = None
+    plane: str | None = None  # desired or dnn (None: the set's default)
     max_linear: float = 0.1
     max_angular: float = 0.5
     command: str = "joint"
@@ -687,8 +727,8 @@ def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
     from dataclasses import replace
 
     from .camera import camera_preset
-    from .control.experiments import SimConfig, _reference, summarize
-    from .control.feature_sets import PBVSFeatureSet, get_feature_set
+    from .control.experiments import SimConfig, _reference, plane_mode, summarize, with_tuned
+    from .control.feature_sets import DNNPlaneEstimator, PBVSFeatureSet, get_feature_set
     from .control.law import IBVSLaw
     from .control.loop import ServoLoop, StopReason
     from .geometry import pose_from_thesis, pose_to_thesis
@@ -702,11 +742,18 @@ def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
                     duration_s=opts.duration_s, rate_hz=opts.rate_hz, camera=opts.intrinsics,
                     target=opts.target, profile=opts.profile, frames="render",
                     gains=opts.gains, seed=opts.seed, max_linear=opts.max_linear,
-                    max_angular=opts.max_angular, interaction=opts.interaction)  # fmt: skip
+                    max_angular=opts.max_angular, interaction=opts.interaction,
+                    plane=opts.plane, tuned=opts.tuned)  # fmt: skip
     cfg.check()
+    if cfg.tuned:
+        cfg = with_tuned(cfg)
     if not (opts.speed > 0 and math.isfinite(opts.speed)):
         raise InputError(f"--speed must be a positive number, got {opts.speed}")
-    fs = get_feature_set(opts.method)
+    plane = plane_mode(get_feature_set(opts.method), cfg.plane)
+    if plane == "true":
+        raise InputError("--plane true needs the simulator's exact plane; live runs take "
+                         "desired or dnn")  # fmt: skip
+    fs = get_feature_set(opts.method, "desired" if plane == "desired" else "estimated")
     if isinstance(fs, PBVSFeatureSet) and opts.camera != "sim" and source_factory is None:
         raise InputError("pbvs needs the target's outline points, which only --camera sim gives")
     clock = SimClock(opts.speed)
@@ -736,10 +783,10 @@ def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
         source = GuardedSource(raw, K)
         Td = pose_from_thesis(*opts.desired)
         ref, _ = _reference(fs, replace(cfg, frames="render"), Td, K, target)
-        gains = fs.gains if opts.gains is None else opts.gains
+        gains = fs.gains if cfg.gains is None else cfg.gains
         if len(gains) == 1:
             gains = gains * len(fs.features)
-        law = IBVSLaw(gains, opts.interaction or fs.interaction, angles=fs.angles,
+        law = IBVSLaw(gains, cfg.interaction or fs.interaction, angles=fs.angles,
                       max_linear=opts.max_linear, max_angular=opts.max_angular)  # fmt: skip
         preview = opts.preview and _display_available()
         if opts.preview and not preview:
@@ -754,6 +801,7 @@ def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
             T_desired=Td, object_points=target.outline_points(),
             stop_on_converged=None if opts.stop_converged_s is None
             else (10.0, 3.0, opts.stop_converged_s),
+            plane_estimator=DNNPlaneEstimator() if plane == "dnn" else None,
         )  # fmt: skip
         if threading.current_thread() is threading.main_thread():
 
@@ -831,8 +879,9 @@ def live_command(
     intrinsics: str = typer.Option("d415-640x480", "--intrinsics", help="camera preset"),
     target: str = typer.Option("pin", "--target", help="target name or JSON file"),
     profile: str = typer.Option("clean", "--profile", help="sim camera: clean or realistic"),
-    gains: str = typer.Option(None, "--gains", help="one gain or one per feature (1/s)"),
+    gains: str = typer.Option(None, "--gains", help=_GAINS_HELP),
     interaction: str = typer.Option(None, "--interaction", help="current, desired or mean L"),
+    plane: str = typer.Option(None, "--plane", help="plane of L: desired or dnn (estimated)"),
     command: str = typer.Option("joint", "--command", help="UDP: joint, cartesian or pose"),
     framed: bool = typer.Option(False, "--framed", help="UDP: framed datagrams (seq, CRC32)"),
     state: str = typer.Option("q,qd", "--state", help="UDP state layout: q, q,qd or t,q,qd"),
@@ -878,7 +927,7 @@ def live_command(
             camera=camera, robot=robot, method=method, initial=init,
             desired=_numbers(desired, "--desired", (6,)), duration_s=duration, rate_hz=rate,
             speed=speed, dry_run=dry_run, intrinsics=intrinsics, target=target, profile=profile,
-            gains=None if gains is None else _numbers(gains, "--gains"),
+            **_gains(gains), plane=plane,
             interaction=interaction, command=command, framed=framed, state=state, local=local,
             stall_timeout_s=stall_timeout, max_invalid_frames=max_invalid,
             state_timeout_s=state_timeout, connect_timeout_s=connect_timeout,

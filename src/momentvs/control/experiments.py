@@ -31,6 +31,7 @@ from ..geometry import pose_from_thesis, pose_to_thesis
 from .feature_sets import (
     FEATURE_SETS,
     DNNFeatureSet,
+    DNNPlaneEstimator,
     FunctionFeatureSet,
     PBVSFeatureSet,
     get_feature_set,
@@ -48,11 +49,15 @@ from .metrics import DOF_NAMES, converged, dof_metrics, path_length_ratio, time_
 
 __all__ = [
     "DESIRED_MM_DEG",
+    "PLANES",
     "POSES_MM_DEG",
     "RunResult",
     "SimConfig",
     "compare",
     "load_thesis_tables",
+    "load_tuned",
+    "save_tuned",
+    "with_tuned",
     "monte_carlo",
     "run_sim",
     "summarize",
@@ -72,10 +77,68 @@ POSES_MM_DEG: dict[str, tuple[float, ...]] = {
 DESIRED_MM_DEG = (307.5, 0.0, 300.0, 180.0, 0.0, 0.0)
 ROBOTS = ("denso", "free")
 FRAMES = ("render", "exact")
+#: Where the plane (A, B, C) of the interaction matrices comes from: the desired pose for
+#: every view, the DNN's pose estimate of each view (what a real camera allows), or the
+#: simulator's exact plane (an oracle, to judge a feature set apart from its plane estimate).
+PLANES = ("desired", "dnn", "true")
 TOL_MM, TOL_DEG = 10.0, 3.0  # thesis 5.6: within 1 cm and 3 deg
 _ERR_KEYS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")
 #: Rendered frames of the desired view whose DNN poses are averaged into s* (1 s at 30 Hz).
 DNN_REFERENCE_FRAMES = 30
+
+
+#: Gains (and interaction, plane) found by ``momentvs tune gains`` for each method, shipped.
+TUNED_PATH = Path(__file__).resolve().parents[1] / "data" / "tuned_gains.json"
+
+
+def load_tuned(path=None) -> dict:
+    """``{method: {"gains", "interaction", "plane", ...}}`` of a tuned-gains file."""
+    p = TUNED_PATH if path is None else Path(path)
+    try:
+        data = json.loads(p.read_text())
+        methods = data["methods"]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise InputError(f"cannot read tuned gains {p}: {exc!r}") from None
+    return methods
+
+
+def with_tuned(cfg: SimConfig, path=None) -> SimConfig:
+    """``cfg`` with the tuned gains, interaction and plane of its method where it leaves them
+    None (``tuned=False`` in the result)."""
+    methods = load_tuned(path)
+    if cfg.method not in methods:
+        known = ", ".join(methods) or "none"
+        raise InputError(f"no tuned gains for method {cfg.method!r} (tuned: {known})")
+    e = methods[cfg.method]
+    return replace(
+        cfg,
+        gains=cfg.gains if cfg.gains is not None else tuple(e["gains"]),
+        interaction=cfg.interaction or e.get("interaction"),
+        plane=cfg.plane or e.get("plane"),
+        tuned=False,
+    )
+
+
+def save_tuned(result: dict, path) -> Path:
+    """Merge a :func:`tune_gains` result into the tuned-gains file ``path`` (kept if present)."""
+    p = Path(path)
+    data = {"about": "gains found by `momentvs tune gains`, per method", "methods": {}}
+    if p.is_file():
+        data = json.loads(p.read_text())
+    cfg = result["config"]
+    data["methods"][result["method"]] = {
+        "gains": [round(float(g), 4) for g in result["best_gains"]],
+        "interaction": cfg["interaction"] or get_feature_set(result["method"]).interaction,
+        "plane": cfg["plane"] or plane_mode(get_feature_set(result["method"]), None),
+        "features": result["features"],
+        "held_out": result["held_out"]["best"],
+        "held_out_default_gains": result["held_out"]["default"],
+        "search": {k: result[k] for k in ("trials", "n_train", "n_test", "seed")}
+        | {"robot": cfg["robot"], "frames": cfg["frames"], "duration_s": cfg["duration_s"]},
+    }
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(data, indent=1) + "\n")
+    return p
 
 
 def default_tables_path() -> Path:
@@ -129,6 +192,8 @@ class SimConfig:
     max_angular: float = 0.5
     label: str = ""
     interaction: str | None = None  # None: the set's default ("current", "desired", "mean")
+    plane: str | None = None  # None: the set's default; "desired", "dnn" or "true" (PLANES)
+    tuned: bool = False  # take gains, interaction, plane left None from TUNED_PATH's entry
     dnn_model: str | None = None  # method "dnn": a model folder (None: the shipped model)
     function_models: tuple[str, str] | None = None  # method "function": rx, ry model folders
 
@@ -144,6 +209,8 @@ class SimConfig:
             v = getattr(self, name)
             if len(v) != 6 or not all(math.isfinite(x) for x in v):
                 raise InputError(f"{name} must be six finite numbers (mm, deg)")
+        if self.plane is not None and self.plane not in PLANES:
+            raise InputError(f"unknown plane {self.plane!r}; known: {', '.join(PLANES)}")
         if not (self.duration_s > 0 and math.isfinite(self.duration_s)):
             raise InputError(f"duration must be > 0 s, got {self.duration_s}")
         if not (0 < self.rate_hz <= 1000):
@@ -170,6 +237,14 @@ class RunResult:
     log: ServoLog
     summary: dict
     extra: dict = field(default_factory=dict)
+
+
+def plane_mode(fs, plane: str | None) -> str:
+    """The plane mode (PLANES) of a run: ``plane``, or the set's default ("estimated" sets
+    estimate it with the DNN, as they must on hardware)."""
+    if plane is not None:
+        return plane
+    return "dnn" if getattr(fs, "plane_source", "desired") == "estimated" else "desired"
 
 
 def _reference(fs, cfg: SimConfig, T_desired, intrinsics, target):
@@ -203,13 +278,16 @@ def build_loop(cfg: SimConfig) -> tuple[ServoLoop, dict]:
     from ..vision import ImagePipeline, PipelineConfig
 
     cfg.check()
+    if cfg.tuned:
+        cfg = with_tuned(cfg)
     target = load_target(cfg.target)
     from ..camera import camera_preset
 
     intrinsics = camera_preset(cfg.camera)
     T0 = pose_from_thesis(*cfg.initial)
     Td = pose_from_thesis(*cfg.desired)
-    fs = get_feature_set(cfg.method)
+    plane = plane_mode(get_feature_set(cfg.method), cfg.plane)
+    fs = get_feature_set(cfg.method, "desired" if plane == "desired" else "estimated")
     if isinstance(fs, DNNFeatureSet) and cfg.dnn_model is not None:
         fs = replace(fs, model_path=str(cfg.dnn_model))
     if isinstance(fs, FunctionFeatureSet) and cfg.function_models is not None:
@@ -244,8 +322,15 @@ def build_loop(cfg: SimConfig) -> tuple[ServoLoop, dict]:
     loop = ServoLoop(
         source, fs, ref, law, robot, pipeline, rate_hz=cfg.rate_hz, T_desired=Td,
         object_points=target.outline_points(),
+        plane_estimator=DNNPlaneEstimator() if plane == "dnn" else None,
     )  # fmt: skip
-    return loop, {"intrinsics": intrinsics, "reference": ref, "target": target}
+    settings = {
+        "gains": [float(g) for g in gains],
+        "interaction": law.interaction,
+        "plane": "pose" if isinstance(fs, PBVSFeatureSet | DNNFeatureSet) else plane,
+    }
+    return loop, {"intrinsics": intrinsics, "reference": ref, "target": target,
+                  "settings": settings}  # fmt: skip
 
 
 def _metric_dict(series) -> dict:
@@ -293,7 +378,9 @@ def run_sim(cfg: SimConfig, progress: Callable[[float], None] | None = None) -> 
     """Build and run one simulation; see :class:`SimConfig`."""
     loop, ctx = build_loop(cfg)
     log = loop.run(cfg.duration_s, progress)
-    return RunResult(cfg, log, summarize(log, cfg), ctx)
+    summary = summarize(log, cfg)
+    summary.update(ctx["settings"])
+    return RunResult(cfg, log, summary, ctx)
 
 
 def write_run_outputs(res: RunResult, out, prefix: str = "") -> list[Path]:
@@ -499,13 +586,16 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def random_initial_poses(n: int, seed: int) -> list[tuple[float, ...]]:
-    """``n`` initial poses (mm, deg) of the Table 3.2 distribution (``sample_workspace_poses``)."""
-    from ..robot import sample_workspace_poses
+def random_initial_poses(
+    n: int, seed: int, target: str = "pin", camera: str = "d415-640x480"
+) -> list[tuple[float, ...]]:
+    """``n`` initial poses (mm, deg) of the data-set distribution (Table 3.2, thesis 3.4:
+    :class:`momentvs.learn.sampler.PoseSampler`, the target fully in view)."""
+    from ..learn.sampler import PoseSampler
 
     if n < 1:
         raise InputError(f"--random needs N >= 1, got {n}")
-    T = sample_workspace_poses(n, np.random.default_rng(seed))
+    T, _ = PoseSampler(target, camera).sample(n, np.random.default_rng(seed))
     return [tuple(float(x) for x in pose_to_thesis(Ti)) for Ti in T]
 
 
@@ -520,7 +610,7 @@ def monte_carlo(
 
     Runs that cannot start (a pose the Denso cannot reach) are counted apart, not as failures.
     """
-    poses = random_initial_poses(n, seed)
+    poses = random_initial_poses(n, seed, base.target, base.camera)
     out = {"n": n, "seed": seed, "config": asdict(base), "methods": {}}
     for m in methods:
         if m not in FEATURE_SETS:
@@ -622,7 +712,7 @@ def tune_gains(
     if not (0 < lo < hi):
         raise InputError(f"gain range must satisfy 0 < low < high, got {gain_range}")
     fs = get_feature_set(base.method)
-    poses = random_initial_poses(n_train + n_test, seed)
+    poses = random_initial_poses(n_train + n_test, seed, base.target, base.camera)
     train, test = poses[:n_train], poses[n_train:]
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sampler = optuna.samplers.TPESampler(seed=seed)

@@ -59,10 +59,13 @@ rates 150, 30 and 60 1/s are past what a 30 Hz loop can follow (``g dt < 2`` for
 
 Interaction matrix per set
 --------------------------
-``chaumette`` defaults to ``interaction="mean"``: with the current L its px, py (whose wx/wy
-rows are only 9 deg apart at the desired pose) let a +2 deg rx offset of the pin diverge
-(measured, free camera, 30 Hz), while the desired and mean matrices converge. The other sets
-use the current L.
+``chaumette`` defaults to ``interaction="mean"`` with the plane of each view estimated
+(``plane_source="estimated"``; the servo loop estimates it with the DNN, see
+:class:`DNNPlaneEstimator`): its px, py have wx/wy rows only 9 deg apart at the desired pose,
+and from A-E (free camera, exact moments, 60 s) it converges from A only with the current L
+and the desired plane, from B, C with the desired L, from D with the mean L, but from all
+five with the mean L and an estimated plane (DNN or exact). ``tahri`` uses the desired L
+(with the current L it loses C); ``liu`` the current L, as the thesis.
 
 [Liu09] Liu, Xie, Zhang, "Moment-based visual servoing of a robot with a single camera",
 2009. [T05] Tahri & Chaumette, "Point-based and region-based image moments for visual servoing
@@ -87,6 +90,7 @@ from ..moments import Moments
 __all__ = [
     "DNN_GAINS",
     "DNNFeatureSet",
+    "DNNPlaneEstimator",
     "FEATURE_SETS",
     "FunctionFeatureSet",
     "LIU_GAINS",
@@ -322,6 +326,9 @@ TABLE_5_11_DNN_GAINS: tuple[float, ...] = (0.09, 0.09, 0.12, 0.003, 0.003, 0.003
 DNN_GAINS: tuple[float, ...] = (0.09, 0.09, 0.12) + (round(0.003 * 180.0 / np.pi, 4),) * 3
 
 
+DNN_FEATURES: tuple[str, ...] = ("tx", "ty", "tz", "tux", "tuy", "tuz")
+
+
 @dataclass(frozen=True)
 class DNNFeatureSet(MomentFeatureSet):
     """Pose features from the DNN of thesis ch. 5 (eqs. 5.1-5.3), as a PBVS error.
@@ -379,6 +386,35 @@ class DNNFeatureSet(MomentFeatureSet):
         """s and L of a view (see the class docstring); ~10 us besides the network."""
         T = ref.T_cam_target @ self.pose(moments)  # c*T_c = T*^-1 T
         return _pbvs_error(T)
+
+
+class DNNPlaneEstimator:
+    """The plane (A, B, C) of a view from the DNN's pose estimate (eq. 2.29), for sets with
+    ``plane_source="estimated"`` where no other estimate exists (real frames).
+
+    ``plane = plane_from_pose(T^-1 T_world_target)`` with ``T`` the pose the network predicts
+    from the view's moments (camera in the world frame, the thesis' output) and
+    ``T_world_target`` where the target lies (the default: on the table, 307.5 mm in front of
+    the base, the pose the shipped network was trained with). Measured on 500 exact views
+    drawn from the data-set distribution (:class:`momentvs.learn.sampler.PoseSampler`): the
+    plane's normal is off by 0.29 deg median (95 %: 0.73 deg) and its depth on the optical
+    axis by 0.75 mm median (95 %: 2.6 mm). Outside the distribution the network was trained
+    on (e.g. rotations about the optical axis beyond +-45 deg) the estimate is meaningless.
+    """
+
+    def __init__(self, T_world_target=None, model_path: str | None = None):
+        from ..sim.render import DEFAULT_TARGET_POSE
+
+        T = DEFAULT_TARGET_POSE if T_world_target is None else T_world_target
+        T = np.asarray(T, dtype=float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise InputError("T_world_target must be a finite 4x4 transform")
+        self.T_world_target = T
+        self._dnn = DNNFeatureSet("dnn", DNN_FEATURES, DNN_GAINS, model_path=model_path)
+
+    def __call__(self, moments: Moments) -> np.ndarray:
+        T_world_cam = self._dnn.pose(moments)
+        return plane_from_pose(invert(T_world_cam) @ self.T_world_target)
 
 
 def _pbvs_error(T) -> tuple[np.ndarray, np.ndarray]:
@@ -507,12 +543,13 @@ FEATURE_SETS: dict[str, MomentFeatureSet | PBVSFeatureSet] = {
         ("xg", "yg", "a", "px", "py", "alpha"),
         _TAHRI_CHAUMETTE_GAINS,
         description="Chaumette 2004 centroid, area, px, py, alpha",
+        plane_source="estimated",
         interaction="mean",
     ),
     "pbvs": PBVSFeatureSet(),
     "dnn": DNNFeatureSet(
         "dnn",
-        ("tx", "ty", "tz", "tux", "tuy", "tuz"),
+        DNN_FEATURES,
         DNN_GAINS,
         description="thesis ch. 5: pose from a DNN on moments (shipped model), PBVS error",
     ),

@@ -440,6 +440,10 @@ class ServoLoop:
         The outline in the target frame, for PBVS.
     stop_on_converged : (tol_mm, tol_deg, hold_s), optional
         Stop (CONVERGED) once the pose error has stayed within tolerance for ``hold_s``.
+    plane_estimator : callable (Moments) -> (A, B, C), optional
+        For ``plane_source="estimated"`` sets: the plane of each view from its moments (e.g.
+        :class:`~momentvs.control.feature_sets.DNNPlaneEstimator`); without it the frame's
+        own ``plane`` (the simulator's truth) is used.
     """
 
     def __init__(
@@ -458,6 +462,7 @@ class ServoLoop:
         T_desired=None,
         object_points=None,
         stop_on_converged: tuple[float, float, float] | None = None,
+        plane_estimator: Callable | None = None,
     ):
         if not (rate_hz > 0 and math.isfinite(rate_hz)):
             raise InputError(f"rate must be a positive number of Hz, got {rate_hz}")
@@ -480,6 +485,7 @@ class ServoLoop:
         self.T_desired = None if T_desired is None else np.asarray(T_desired, dtype=float)
         self.object_points = object_points
         self.stop_on_converged = stop_on_converged
+        self.plane_estimator = plane_estimator
         self._pose_guess = None
 
     # -- one observation ------------------------------------------------------------------------
@@ -512,7 +518,10 @@ class ServoLoop:
             else:
                 if moments is None:
                     raise InputError("the frame has neither an image nor moments")
-                s, L = fs.measure(moments, ref, frame.plane)
+                plane = frame.plane
+                if self.plane_estimator is not None and fs.plane_source == "estimated":
+                    plane = self.plane_estimator(moments)
+                s, L = fs.measure(moments, ref, plane)
         except InputError as exc:
             return None, moments, None, None, str(exc)
         return Verdict.OK, moments, s, L, ""
