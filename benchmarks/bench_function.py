@@ -1,9 +1,12 @@
 """Benchmark of the function-feature optimization (thesis 4.3): 500 epochs over 400,000 samples.
 
-Run: ``python benchmarks/bench_function.py [--epochs K] [--full]``. Generates 400,000 exact
-samples, then times ``K`` (default 3) full epochs of :func:`~momentvs.learn.function_features.
-train` (cost function I, one thread, float32, the whole set a step, plus the validation pass
-over 40,000 samples) and extrapolates to 500 epochs (target <= 600 s). ``--full`` runs all 500.
+Run: ``python benchmarks/bench_function.py [--epochs K] [--n N] [--full] [--no-baseline]``.
+Generates ``N`` (default 400,000) exact training samples and N/10 validation samples, then times
+``K`` (default 3) full epochs of :func:`~momentvs.learn.function_features.train` (cost function
+I, one thread, the whole set a step, plus the validation pass) and extrapolates to 500 epochs
+(target <= 600 s). The baseline, timed in the same process on the same data, is a faithful copy
+of the training step this module replaced (the per-term closed form in float32 with its
+(N, 7, 51) table of fixed terms); the ratio is printed. ``--full`` runs all 500 epochs.
 """
 
 from __future__ import annotations
@@ -11,26 +14,146 @@ from __future__ import annotations
 import sys
 import tempfile
 import time
+from itertools import combinations
 from pathlib import Path
 
-N_TRAIN, N_VAL, EPOCHS, TARGET_S = 400_000, 40_000, 500, 600.0
+N_TRAIN, EPOCHS, TARGET_S = 400_000, 500, 600.0
+
+
+# --- the replaced step (baseline), a copy of its non-signed-power path ------------------------
+
+
+def legacy_inputs(model, mu, L_mu):
+    """Inputs of the replaced closed form (float32)."""
+    import torch
+
+    from momentvs.learn.function_features import _POS, _SIG
+
+    sc = torch.tensor(model.structure.scales, dtype=mu.dtype)
+    x, Lx = mu / sc, L_mu / sc[:, None]
+    log_pos = torch.log(x[:, _POS])
+    G = L_mu[:, _POS] / mu[:, _POS, None]
+    xs, Ls = x[:, _SIG], Lx[:, _SIG]
+    n = xs.shape[0]
+    Q = torch.stack([xs, xs * xs], -1).reshape(n, 10)
+    LQ = torch.stack([Ls, 2.0 * xs[..., None] * Ls], 2).reshape(n, 10, 6)
+    i1, j1 = model.A.i1, model.A.j1
+    vals = torch.cat([torch.ones(n, 1, dtype=Q.dtype), Q, Q[:, i1] * Q[:, j1]], 1)
+    rows = torch.cat(
+        [
+            torch.zeros(n, 1, 6, dtype=Q.dtype),
+            LQ,
+            LQ[:, i1] * Q[:, j1, None] + Q[:, i1, None] * LQ[:, j1],
+        ],
+        1,
+    )
+    out = {
+        "log_pos": log_pos,
+        "log_a3": log_pos[:, [0, 0, 1]],
+        "log_b3": log_pos[:, [1, 2, 2]],
+        "Q": Q,
+        "GLQ": torch.cat([G, LQ], 1).contiguous(),
+        "Phi": torch.cat([vals[:, None, :], rows.transpose(1, 2)], 1).contiguous(),
+    }
+    return {k: v.float() for k, v in out.items()}
+
+
+def legacy_value_and_interaction(model, inputs):
+    """F, L_F, B as the replaced implementation computed them."""
+    import torch
+
+    st = model._stacked
+    lp = inputs["log_pos"]
+    n = lp.shape[0]
+    Q = inputs["Q"]
+    Qb = Q[:, None, :]
+    w_int = torch.cat([st("w6"), st("w5"), st("w1")], 1).T
+    vl = (inputs["Phi"].view(-1, 51) @ w_int).view(n, 7, 2)
+    val, L_int = vl[:, 0], vl[:, 1:].transpose(1, 2)
+    p4, w4 = st("p4"), st("w4")
+    t4 = torch.exp(lp[:, None, :] * p4) * w4
+    val = val + t4.sum(-1)
+    alpha = t4 * p4
+    p2 = st("p2").view(2, 3, 10)
+    c2 = torch.exp(lp[:, None, :, None] * p2) * st("w2").view(2, 3, 10)
+    cq = c2 * Qb[:, :, None, :]
+    val = val + cq.sum((-1, -2))
+    alpha = alpha + (cq * p2).sum(-1)
+    beta = c2.sum(-2)
+    p3 = st("p3")
+    e3 = inputs["log_a3"][:, None, :] * p3[..., 0] + inputs["log_b3"][:, None, :] * p3[..., 1]
+    t3 = torch.exp(e3) * st("w3")
+    val = val + t3.sum(-1)
+    tri = list(combinations(range(3), 2))
+    eye = torch.eye(3, dtype=lp.dtype)
+    a3 = torch.tensor([a for a, _ in tri])
+    b3 = torch.tensor([b for _, b in tri])
+    M3 = p3[..., :1] * eye[a3] + p3[..., 1:] * eye[b3]
+    alpha = alpha + torch.einsum("npk,pkv->npv", t3, M3)
+    L = torch.bmm(torch.cat([alpha, beta], -1), inputs["GLQ"]) + L_int
+    F = val[:, 0] / val[:, 1]
+    LF = (L[:, 0] - F[:, None] * L[:, 1]) / val[:, 1:2]
+    return F, LF, val[:, 1]
+
+
+def legacy_epoch_seconds(tr, va, steps: int = 2) -> float:
+    """Seconds of one epoch (one full-batch Adam step + validation) of the replaced code."""
+    import torch
+
+    from momentvs.learn.function_features import (
+        CostWeights,
+        FunctionFeature,
+        FunctionStructure,
+        cost_terms,
+        moment_scales,
+    )
+
+    model = FunctionFeature(FunctionStructure(moment_scales(tr))).init_random(0).float()
+    inp = legacy_inputs(model.double(), tr.mu, tr.L_mu)
+    model = model.float()
+    vinp = legacy_inputs(model.double(), va.mu, va.L_mu)
+    model = model.float()
+    ang = tr.pose[:, 3].double()
+    opt = torch.optim.Adam(model.parameters(), lr=1e-2)
+    w = CostWeights()
+    times = []
+    for _ in range(steps + 1):
+        t0 = time.perf_counter()
+        F, L, _ = legacy_value_and_interaction(model, inp)
+        loss = cost_terms(L.double(), F.double(), ang, 3, w)["cost1"]
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+        opt.step()
+        with torch.no_grad():
+            Fv, Lv, _ = legacy_value_and_interaction(model, vinp)
+            cost_terms(Lv.double(), Fv.double(), va.pose[:, 3].double(), 3, w)
+        times.append(time.perf_counter() - t0)
+    return min(times[1:])
+
+
+# --- the benchmark ------------------------------------------------------------------------------
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
     import torch
 
     from momentvs.learn.dataset import generate, load_dataset
-    from momentvs.learn.function_features import TrainConfig, prepare, train
+    from momentvs.learn.function_features import TrainConfig, _kernels, prepare, train
 
     argv = sys.argv[1:] if argv is None else argv
     k = EPOCHS if "--full" in argv else 3
     if "--epochs" in argv:
         k = int(argv[argv.index("--epochs") + 1])
+    n = int(argv[argv.index("--n") + 1]) if "--n" in argv else N_TRAIN
     torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    _kernels()
+    compile_s = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        generate(d / "tr.npz", N_TRAIN, seed=1, mode="exact", workers=2)
-        generate(d / "va.npz", N_VAL, seed=2, mode="exact", workers=2)
+        generate(d / "tr.npz", n, seed=1, mode="exact", workers=1)
+        generate(d / "va.npz", n // 10, seed=2, mode="exact", workers=1)
         t0 = time.perf_counter()
         tr, va = prepare(load_dataset(d / "tr.npz")), prepare(load_dataset(d / "va.npz"))
         prep_s = time.perf_counter() - t0
@@ -40,19 +163,33 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     res = train(tr, va, TrainConfig(axis="x", cost=1, epochs=k))
     per_epoch = res.seconds / k
     setup = max(0.0, setup_and_one - per_epoch)
-    total = prep_s + setup + EPOCHS * per_epoch
+    total = prep_s + setup + EPOCHS * per_epoch * (N_TRAIN / n)
     out = {
         "n_train": float(tr.n),
+        "kernel_load_s": compile_s,
         "prepare_s": prep_s,
         "setup_s": setup,
         "epoch_s": per_epoch,
         "epochs_timed": float(k),
         "projected_500_epochs_s": total,
     }
-    print(f"train function, cost I, {tr.n} samples, 1 thread, float32, full batch:")
-    print(f"  prepare {prep_s:.1f} s, set-up {setup:.1f} s, {per_epoch:.3f} s/epoch ({k} timed)")
+    print(f"train function, cost I, {tr.n} samples (+{va.n} validation), 1 thread, full batch:")
+    print(
+        f"  kernels {compile_s:.1f} s (compiled once, then cached), prepare {prep_s:.1f} s, "
+        f"set-up {setup:.1f} s, {per_epoch:.3f} s/epoch ({k} timed)"
+    )
     verdict = "meets" if total <= TARGET_S else "misses"
-    print(f"  500 epochs: {total:.0f} s projected ({verdict} the {TARGET_S:.0f} s target)")
+    print(
+        f"  500 epochs x {N_TRAIN}: {total:.0f} s projected ({verdict} the {TARGET_S:.0f} s target)"
+    )
+    if "--no-baseline" not in argv:
+        base = legacy_epoch_seconds(tr, va)
+        out["baseline_epoch_s"] = base
+        out["speedup"] = base / per_epoch
+        print(
+            f"  baseline (replaced float32 per-term step, same data): {base:.3f} s/epoch, "
+            f"{EPOCHS * base * (N_TRAIN / n):.0f} s projected; speed-up x{base / per_epoch:.2f}"
+        )
     return out
 
 

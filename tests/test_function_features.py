@@ -254,3 +254,54 @@ def test_function_feature_set_sweep_and_constrained_servo(tmp_path):
     np.testing.assert_allclose(s_, s_l, rtol=1e-9)
     np.testing.assert_allclose(L_, L_l, rtol=1e-6, atol=1e-9)
     assert MOMENTS[0] == "00"
+
+
+def test_fused_kernel_gradients_match_torch_autograd(small_sets):
+    tr = prepare(load_dataset(small_sets["train"]), 400)
+    for lit in ((), LIT):
+        m = perturbed(FunctionStructure(scene_scales(tr.moments, tr.plane), literature=lit))
+        inp = m.fast_inputs(tr.mu, tr.L_mu)
+        g = torch.Generator().manual_seed(4)
+        gF, gL, gB = (
+            torch.randn(s, generator=g, dtype=torch.float64) for s in (400, (400, 6), 400)
+        )
+        out = []
+        for fn in (m.fast_value_and_interaction, m.torch_value_and_interaction):
+            m.zero_grad()
+            F, L, B = fn(inp, denominator=True)
+            ((F * gF).sum() + (L * gL).sum() + (B * gB).sum()).backward()
+            out.append((F.detach(), L.detach(), [p.grad.clone() for p in m.parameters()]))
+        (F1, L1, g1), (F2, L2, g2) = out
+        np.testing.assert_allclose(F1, F2, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(L1, L2, rtol=1e-8, atol=1e-9 * float(L2.abs().max()))
+        for a, b in zip(g1, g2, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-8 * float(b.abs().max() + 1e-300))
+
+
+def test_cost_ii_is_overflow_free_and_exact_below_the_cap():
+    from momentvs.learn.function_features import penalty_ii
+
+    w = CostWeights()
+    d = torch.tensor([0.05, 1.0, 500.0, 1e5, 1e9], dtype=torch.float64, requires_grad=True)
+    exact = penalty_ii(d.detach(), w)
+    capped = penalty_ii(d, w, w.exp_cap)
+    assert not torch.isfinite(exact[-1])  # eq. 4.15 itself overflows far from the band
+    assert torch.all(torch.isfinite(capped))
+    np.testing.assert_allclose(capped[:3].detach(), exact[:3], rtol=1e-12)
+    capped.sum().backward()
+    assert torch.all(torch.isfinite(d.grad)) and torch.all(d.grad > 0)
+
+
+def test_cost_ii_from_a_cost_i_model_is_finite_and_decreasing(small_sets, tmp_path):
+    tr = prepare(load_dataset(small_sets["train"]))
+    res1 = train(tr, None, TrainConfig(axis="x", cost=1, epochs=3))
+    save_model(tmp_path / "c1", res1)
+    res2 = train(tr, None, TrainConfig(axis="x", cost=2, epochs=6, init_from=str(tmp_path / "c1")))
+    h = np.asarray(res2.history["val_cost"])
+    assert np.all(np.isfinite(h)) and res2.best_val_cost < h[0]
+    with pytest.raises(Exception, match="structure"):
+        train(
+            tr,
+            None,
+            TrainConfig(cost=2, epochs=1, signed_powers=True, init_from=str(tmp_path / "c1")),
+        )

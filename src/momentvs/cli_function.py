@@ -35,6 +35,9 @@ def train_function_command(
     max_samples: int = typer.Option(0, "--max-samples", help="Use the first N samples (0: all)."),
     literature: str = typer.Option("", "--literature", help="Terms, e.g. sx_liu,sy_liu,c1,c2."),
     init: str = typer.Option("random", "--init", help="random or literature."),
+    init_from: Path | None = typer.Option(
+        None, "--init-from", help="Start from this saved model (e.g. cost II from cost I)."
+    ),
     signed_powers: bool = typer.Option(False, "--signed-powers", help="All powers trainable."),
     seed: int = typer.Option(0, "--seed"),
     quiet: bool = typer.Option(False, "--quiet", help="No per-epoch progress."),
@@ -61,6 +64,7 @@ def train_function_command(
             structure_literature=_literature(literature),
             signed_powers=signed_powers,
             init=init,
+            init_from=str(init_from) if init_from else None,
             seed=seed,
         )
         cfg.check()
@@ -112,7 +116,7 @@ def evaluate_function_command(
         None,
         "--figures",
         help="Also write the sweep (Figs. 4.6-4.7) and the constrained "
-        "servo test (Figs. 4.8-4.11) here (PNG + JSON).",
+        "servo test (Figs. 4.8-4.11, from +10 and -10 deg) here (PNG + JSON).",
     ),
     max_samples: int = typer.Option(0, "--max-samples", help="Use the first N samples (0: all)."),
 ) -> None:
@@ -179,11 +183,12 @@ def write_figures(model, meta: dict, out) -> dict:
     mono = sweep_monotonicity(s["function"], s["offset_deg"])
     mono_liu = sweep_monotonicity(s["liu"], s["offset_deg"])
     plot_sweep({"function": s}, out / "sweep.png", f"R_{meta['axis']} sweep, 40 cm")
-    run = constrained_servo(model, dof)
-    plot_servo(run, out / "servo.png", f"R_{meta['axis']} constrained servo, 10 deg")
-    summary = {k: run[k] for k in ("converged", "final_error_deg", "min_abs_error_deg", "status")}
+    runs = [constrained_servo(model, dof, deviation_deg=d) for d in (10.0, -10.0)]
+    plot_servo(runs, out / "servo.png", f"R_{meta['axis']} constrained servo, +-10 deg")
+    keys = ("converged", "final_error_deg", "min_abs_error_deg", "status")
+    summary = {f"{r['deviation_deg']:+g}": {k: r[k] for k in keys} for r in runs}
     write_json(
-        {"sweep": s, "monotonicity": mono, "liu_monotonicity": mono_liu, "servo": run},
+        {"sweep": s, "monotonicity": mono, "liu_monotonicity": mono_liu, "servo": runs},
         out / "figures.json",
     )
     return {

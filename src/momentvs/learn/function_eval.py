@@ -36,12 +36,14 @@ __all__ = [
 KEYS = ("cost", "mse", "difference_penalty", "correlation_penalty", "mae")
 
 
+#: Liu's set (eq. 2.50 with xg, yg, a, alpha), the comparison feature of each DOF.
+LIU_SET = ("xg", "yg", "a", "sx_liu", "sy_liu", "alpha")
+
+
 def _liu_name(dof: int) -> str:
-    if dof == 3:
-        return "sx_liu"
-    if dof == 4:
-        return "sy_liu"
-    raise InputError("Liu's comparison feature exists for R_x and R_y only")
+    if 0 <= dof < 6:
+        return LIU_SET[dof]
+    raise InputError(f"no comparison feature for DOF index {dof}")
 
 
 def cost_table(model, meta: dict, data) -> dict:
@@ -268,23 +270,31 @@ def plot_sweep(sweeps: dict[str, dict], path, title: str = "") -> Path:
     return Path(path)
 
 
-def plot_servo(run: dict, path, title: str = "") -> Path:
-    """Velocity and pose error over iterations (Figs. 4.8-4.11)."""
+def plot_servo(runs: dict | list[dict], path, title: str = "") -> Path:
+    """Velocity and pose error over iterations (Figs. 4.8-4.11); one run or several.
+
+    With several runs (e.g. +10 and -10 deg starts) only the commanded rotation is drawn.
+    """
     plt = _plt()
+    runs = [runs] if isinstance(runs, dict) else list(runs)
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8))
-    v = np.asarray(run["velocity"])
-    it = np.arange(len(v))
     names = ("vx", "vy", "vz", "wx", "wy", "wz")
-    for k in range(6):
-        if len(v):
-            a.plot(it, v[:, k], label=names[k])
+    for run in runs:
+        v = np.asarray(run["velocity"])
+        it = np.arange(len(v))
+        tag = f" (start {run['deviation_deg']:+g} deg)" if len(runs) > 1 else ""
+        for k in range(6) if len(runs) == 1 else (run["dof"],):
+            if len(v):
+                a.plot(it, v[:, k], label=names[k] + tag)
+        b.plot(it, run["pose_error_deg"], label=tag.strip() or None)
     a.set_xlabel("iteration")
     a.set_ylabel("velocity (m/s, rad/s)")
     a.legend(fontsize=7)
     a.set_title("velocity")
-    b.plot(it, run["pose_error_deg"])
+    if len(runs) > 1:
+        b.legend(fontsize=7)
     b.set_xlabel("iteration")
-    b.set_ylabel(("R_x" if run["dof"] == 3 else "R_y") + " error (deg)")
+    b.set_ylabel(("R_x" if runs[0]["dof"] == 3 else "R_y") + " error (deg)")
     b.axhline(0, color="k", lw=0.5)
     b.set_title("pose error")
     fig.suptitle(title)

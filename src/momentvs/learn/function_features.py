@@ -55,6 +55,11 @@ import numpy as np
 import torch
 from torch import nn
 
+try:
+    import numba as _numba
+except ImportError:  # pragma: no cover - numba is a dependency
+    _numba = None
+
 from ..errors import InputError
 from ..interaction import interaction_central
 from ..moments import Moments
@@ -248,6 +253,12 @@ class FunctionFeature(nn.Module):
         for k, (a, b) in enumerate(_type1_pairs()):
             S[k, a * 10 + b] = S[k, b * 10 + a] = 1.0
         self.register_buffer("pair_scatter", S, persistent=False)
+        eye3 = torch.eye(3, dtype=torch.float64)
+        self.register_buffer("onehot_v", eye3[self.A.v2], persistent=False)  # (30, 3)
+        self.register_buffer(
+            "onehot_q", torch.eye(10, dtype=torch.float64)[self.A.q2], persistent=False
+        )
+        self.register_buffer("eye3", eye3, persistent=False)
 
     # -- parameters --------------------------------------------------------------------------
     @property
@@ -312,44 +323,37 @@ class FunctionFeature(nn.Module):
         return F, torch.einsum("nk,nkd->nd", dF, L_mu)
 
     def fast_inputs(self, mu: torch.Tensor, L_mu: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Parameter-free inputs of :meth:`fast_value_and_interaction` (computed once a set).
+        """Parameter-free inputs of :meth:`fast_value_and_interaction`, computed once a set.
 
-        ``log_pos`` (N, 3) log of the scaled positive moments, ``G`` (N, 3, 6) their
-        L_mu / mu, ``xs``, ``Ls`` the scaled signed moments and their rows, ``Q``, ``LQ`` the
-        10 items mu, mu^2 and their rows (fixed powers only), ``lit``, ``Llit`` the literature
-        terms and their rows.
+        The terms of A and B are fixed monomials of the moments but for the trainable powers,
+        so everything that does not depend on a parameter is computed here: ``log_pos`` (N, 3)
+        the logs of the scaled positive moments (and ``log_a3``, ``log_b3``, ``lp_rep`` (N, 30)
+        gathered for types 3 and 2), ``Q`` (N, 10) the signed items mu, mu^2 and ``Q_rep``
+        (N, 30) gathered for type 2 (fixed powers only), ``xs``, ``Ls`` the scaled signed
+        moments and their L rows, ``lit`` the literature terms, and ``rows`` (N, K, 6) the
+        rows every derivative is contracted with: L_mu / mu of the positive moments (the row
+        of log mu), then the rows of the 10 items (fixed powers), then those of the literature
+        terms.
         """
         sc = torch.tensor(self.structure.scales, dtype=mu.dtype)
         x = mu / sc
         Lx = L_mu / sc[:, None]
         log_pos = torch.log(x[:, _POS])
+        xs, Ls = x[:, _SIG].contiguous(), Lx[:, _SIG].contiguous()
         out = {
             "log_pos": log_pos,
-            "log_a3": log_pos[:, [0, 0, 1]],
-            "log_b3": log_pos[:, [1, 2, 2]],
-            "G": L_mu[:, _POS] / mu[:, _POS, None],
-            "xs": x[:, _SIG].contiguous(),
-            "Ls": Lx[:, _SIG].contiguous(),
+            "log_a3": log_pos[:, [0, 0, 1]].contiguous(),
+            "log_b3": log_pos[:, [1, 2, 2]].contiguous(),
+            "lp_rep": log_pos[:, self.A.v2].contiguous(),
+            "xs": xs,
+            "Ls": Ls,
         }
+        rows = [L_mu[:, _POS] / mu[:, _POS, None]]
         if not self.structure.signed_powers:
-            xs, Ls = out["xs"], out["Ls"]
             n = xs.shape[0]
             Q = torch.stack([xs, xs * xs], -1).reshape(n, 10)
-            LQ = torch.stack([Ls, 2.0 * xs[..., None] * Ls], 2).reshape(n, 10, 6)
-            out["Q"], out["LQ"] = Q, LQ
-            out["GLQ"] = torch.cat([out["G"], LQ], 1).contiguous()  # (N, 13, 6)
-            # types 6, 5, 1 have parameter-free values and rows: (N, 7, 51), one matmul a step
-            i1, j1 = self.A.i1, self.A.j1
-            vals = torch.cat([torch.ones(n, 1, dtype=Q.dtype), Q, Q[:, i1] * Q[:, j1]], 1)
-            rows = torch.cat(
-                [
-                    torch.zeros(n, 1, 6, dtype=Q.dtype),
-                    LQ,
-                    LQ[:, i1] * Q[:, j1, None] + Q[:, i1, None] * LQ[:, j1],
-                ],
-                1,
-            )
-            out["Phi"] = torch.cat([vals[:, None, :], rows.transpose(1, 2)], 1).contiguous()
+            rows.append(torch.stack([Ls, 2.0 * xs[..., None] * Ls], 2).reshape(n, 10, 6))
+            out["Q"], out["Q_rep"] = Q, Q[:, self.A.q2].contiguous()
         if self.structure.literature:
             lits, Llits = [], []
             for name in self.structure.literature:
@@ -360,83 +364,112 @@ class FunctionFeature(nn.Module):
                 lits.append(f.detach())
                 Llits.append(torch.einsum("nk,nkd->nd", g, L_mu))
             out["lit"] = torch.stack(lits, 1)
-            out["Llit"] = torch.stack(Llits, 1)
+            rows.append(torch.stack(Llits, 1))
+        out["rows"] = torch.cat(rows, 1).contiguous()
         return out
 
     def _stacked(self, name: str) -> torch.Tensor:
         return torch.stack([getattr(self.A, name), getattr(self.B, name)])
 
+    def _kernel_index(self):
+        return tuple(
+            getattr(self.A, n).numpy().astype(np.int64)
+            for n in ("i1", "j1", "v2", "q2", "a3", "b3")
+        )
+
     def fast_value_and_interaction(self, inputs: dict[str, torch.Tensor], denominator=False):
         """F and L_F as :meth:`value_and_interaction`, in closed form (for training).
 
-        A and B are evaluated together with their rows: every term's row is
-        ``sum_v alpha_v G_v + sum_q beta_q LQ_q`` (G_v = L_mu_v / mu_v of the positive
-        moments, LQ_q the rows of the 10 signed items), so the rows cost two small batched
-        products; then ``L_F = (L_A - F L_B) / B``. Equal to the autograd path to rounding
-        (tested), several times faster to train.
+        Float64 inputs of a structure with fixed signed powers go through the fused numba
+        kernels (one pass a sample, the backward derived by hand: :class:`_FusedRows`); other
+        inputs through :meth:`torch_value_and_interaction`. Both equal autograd (tested).
+        """
+        if (
+            not self.structure.signed_powers
+            and inputs["log_pos"].dtype == torch.float64
+            and _kernels() is not None
+        ):
+            W = (self._stacked("w1") @ self.pair_scatter).view(2, 10, 10)
+            params = [W] + [self._stacked(n) for n in _PARAMS[1:-1]]
+            if self.structure.literature:
+                params.append(self._stacked("wl"))
+            else:
+                params.append(torch.zeros(2, 0, dtype=torch.float64))
+            F, LF, B = _FusedRows.apply(self, inputs, *params)
+            return (F, LF, B) if denominator else (F, LF)
+        return self.torch_value_and_interaction(inputs, denominator)
+
+    def torch_value_and_interaction(self, inputs: dict[str, torch.Tensor], denominator=False):
+        """F and L_F in closed form, vectorized in torch (any structure, float32 or 64).
+
+        A and B are evaluated together (polynomial-first layout, (2, N, ...)) with their
+        derivatives with respect to the logs of the positive moments (``alpha``), the signed
+        items (``beta``) and the literature terms (their weights): the row of either is
+        ``sum_k c_k rows_k``, so ``L_F = (L_A - F L_B) / B`` (eq. 4.1 by the quotient rule,
+        eqs. 4.5-4.6) is one contraction of ``(c_A - F c_B) / B`` with the fixed rows. Types 1,
+        5, 6 are the quadratic form ``w6 + Q.w5 + Q'WQ/2`` (one small matmul), type 2 is one
+        exponential a term and two batched matmuls, types 3, 4 six exponentials. Equal to the
+        autograd path to rounding (tested); with float32 about 3-4x faster to train than the
+        per-term version it replaced (``benchmarks/bench_function.py``).
         """
         lp = inputs["log_pos"]
         n = lp.shape[0]
-        dt = lp.dtype
-        w1 = self._stacked("w1")
-        w5 = self._stacked("w5")
-        if self.structure.signed_powers:
-            W = (w1 @ self.pair_scatter.to(dt)).view(2, 10, 10)  # symmetric, zero diagonal
-            Q, LQ = self._signed_items(inputs["xs"], inputs["Ls"])  # (N, 2, 10), (N, 2, 10, 6)
-            QW = torch.einsum("npq,pqr->npr", Q, W)
-            Qb = Q
-            val = self._stacked("w6").T + 0.5 * (QW * Qb).sum(-1) + (Qb * w5).sum(-1)
-            beta = QW + w5
-            L_int = None
+        signed = self.structure.signed_powers
+        W = (self._stacked("w1") @ self.pair_scatter).view(2, 10, 10)  # symmetric, 0 diagonal
+        w5 = self._stacked("w5")[:, None, :]
+        if signed:
+            Q, LQ = self._signed_items(inputs["xs"], inputs["Ls"])  # (2, N, 10), (2, N, 10, 6)
+            Qr = Q[:, :, self.A.q2]
         else:
-            Q, LQ = inputs["Q"], inputs["LQ"]
-            Qb = Q[:, None, :]
-            w_int = torch.cat([self._stacked("w6"), w5, w1], 1).T  # (51, 2)
-            vl = (inputs["Phi"].view(-1, 51) @ w_int).view(n, 7, 2)
-            val, L_int = vl[:, 0], vl[:, 1:].transpose(1, 2)
-            beta = None
-        p4, w4 = self._stacked("p4"), self._stacked("w4")  # type 4
-        t4 = torch.exp(lp[:, None, :] * p4) * w4
+            Q, Qr = inputs["Q"], inputs["Q_rep"]  # shared by A and B
+        QW = torch.matmul(Q, W)  # (2, N, 10)
+        val = self._stacked("w6") + ((0.5 * QW + w5) * Q).sum(-1)  # types 6, 5, 1: (2, N)
+        beta = QW + w5
+        p2, w2 = self._stacked("p2"), self._stacked("w2")  # type 2, (2, 30)
+        E = torch.exp(inputs["lp_rep"] * p2[:, None, :])  # (2, N, 30)
+        M2 = torch.cat([w2[..., None], (w2 * p2)[..., None] * self.onehot_v], -1)
+        va = torch.bmm(E * Qr, M2)  # value and d/dlog(mu_v): (2, N, 4)
+        val = val + va[..., 0]
+        alpha = va[..., 1:]
+        beta = beta + torch.bmm(E, w2[..., None] * self.onehot_q)
+        p4, w4 = self._stacked("p4")[:, None, :], self._stacked("w4")[:, None, :]  # type 4
+        t4 = torch.exp(lp * p4) * w4
         val = val + t4.sum(-1)
-        alpha = t4 * p4
-        p2 = self._stacked("p2").view(2, 3, 10)  # type 2
-        c2 = torch.exp(lp[:, None, :, None] * p2) * self._stacked("w2").view(2, 3, 10)
-        cq = c2 * Qb[:, :, None, :]
-        val = val + cq.sum((-1, -2))
-        alpha = alpha + (cq * p2).sum(-1)
-        beta = c2.sum(-2) if beta is None else beta + c2.sum(-2)
+        alpha = alpha + t4 * p4
         p3 = self._stacked("p3")  # type 3, (2, 3, 2)
-        e3 = inputs["log_a3"][:, None, :] * p3[..., 0] + inputs["log_b3"][:, None, :] * p3[..., 1]
-        t3 = torch.exp(e3) * self._stacked("w3")
+        e3 = inputs["log_a3"] * p3[:, None, :, 0] + inputs["log_b3"] * p3[:, None, :, 1]
+        t3 = torch.exp(e3) * self._stacked("w3")[:, None, :]
         val = val + t3.sum(-1)
-        eye = torch.eye(3, dtype=dt)
-        M3 = p3[..., :1] * eye[self.A.a3] + p3[..., 1:] * eye[self.A.b3]  # (2, 3, 3)
-        alpha = alpha + torch.einsum("npk,pkv->npv", t3, M3)
-        if self.structure.signed_powers:
-            L = torch.bmm(alpha, inputs["G"]) + (beta[..., None] * LQ).sum(-2)
-        else:
-            L = torch.bmm(torch.cat([alpha, beta], -1), inputs["GLQ"]) + L_int
+        M3 = p3[..., :1] * self.eye3[self.A.a3] + p3[..., 1:] * self.eye3[self.A.b3]
+        alpha = alpha + torch.bmm(t3, M3)
+        parts = [alpha] if signed else [alpha, beta]
         if self.structure.literature:
             wl = self._stacked("wl")
-            val = val + inputs["lit"] @ wl.T
-            L = L + torch.einsum("nkd,pk->npd", inputs["Llit"], wl)
-        F = val[:, 0] / val[:, 1]
-        LF = (L[:, 0] - F[:, None] * L[:, 1]) / val[:, 1:2]
-        return (F, LF, val[:, 1]) if denominator else (F, LF)
+            val = val + (inputs["lit"] @ wl.T).T
+            parts.append(wl[:, None, :].expand(2, n, wl.shape[1]))
+        c = torch.cat(parts, -1)
+        F = val[0] / val[1]
+        inv_b = 1.0 / val[1]
+        cF = (c[0] - F[:, None] * c[1]) * inv_b[:, None]
+        LF = (cF[..., None] * inputs["rows"]).sum(1)
+        if signed:
+            LP = (beta[..., None] * LQ).sum(2)  # rows of the items' part of A and B
+            LF = LF + (LP[0] - F[:, None] * LP[1]) * inv_b[:, None]
+        return (F, LF, val[1]) if denominator else (F, LF)
 
     def _signed_items(self, xs: torch.Tensor, Ls: torch.Tensor):
-        """sgn(x)|x|^p, |x|^q items (N, 2, 10) and rows (N, 2, 10, 6) for trainable powers."""
-        q = self._stacked("q").clamp(min=1.0).view(2, 5, 2)  # (odd p, even q) per moment
-        a = xs.abs()[:, None, :, None] + 1e-12  # (N, 1, 5, 1)
+        """sgn(x)|x|^p, |x|^q items (2, N, 10) and rows (2, N, 10, 6) for trainable powers."""
+        q = self._stacked("q").clamp(min=1.0).view(2, 1, 5, 2)  # (odd p, even q) per moment
+        a = xs.abs()[None, :, :, None] + 1e-12  # (1, N, 5, 1)
         mag = a**q
         dmag = q * a ** (q - 1.0)
-        sg = torch.sign(xs)[:, None, :, None]
-        parity = torch.tensor([1.0, 0.0], dtype=xs.dtype)  # odd item keeps the sign
-        Q = torch.where(parity == 1.0, sg * mag, mag)
-        dQ = torch.where(parity == 1.0, dmag, sg * dmag)
+        sg = torch.sign(xs)[None, :, :, None]
+        odd = torch.tensor([True, False])  # the odd item keeps the sign
+        Q = torch.where(odd, sg * mag, mag)
+        dQ = torch.where(odd, dmag, sg * dmag)
         n = xs.shape[0]
-        LQ = dQ[..., None] * Ls[:, None, :, None, :]
-        return Q.reshape(n, 2, 10), LQ.reshape(n, 2, 10, 6)
+        LQ = dQ[..., None] * Ls[None, :, :, None, :]
+        return Q.reshape(2, n, 10), LQ.reshape(2, n, 10, 6)
 
     def evaluate(self, moments: Moments, plane) -> tuple[np.ndarray, np.ndarray]:
         """F and L_F (..., 6) of moments of order >= 4 for planes (A, B, C), float64 numpy."""
@@ -447,6 +480,227 @@ class FunctionFeature(nn.Module):
         model = self.double()
         F, L = model.value_and_interaction(mu_t, L_t)
         return F.detach().numpy().reshape(shape), L.detach().numpy().reshape(shape + (6,))
+
+
+# ---------------------------------------------------------------------------------------------
+# Fused kernels (numba) of the closed form: one pass a sample, forward and backward
+
+
+def _kernels():
+    """The compiled (forward, backward) kernels, or None without numba (torch path then).
+
+    Compiled on the first call and cached on disk by numba (``cache=True``).
+    """
+    if _numba is None:  # pragma: no cover - numba is a dependency
+        return None
+    global _KERNELS
+    if _KERNELS is None:
+        _KERNELS = (_k_forward, _k_backward)
+    return _KERNELS
+
+
+_KERNELS = None
+
+
+def _jit(fn):
+    return _numba.njit(cache=True, nogil=True, fastmath=True)(fn) if _numba else fn
+
+
+def _jit_inline(fn):
+    return _numba.njit(cache=True, fastmath=True, inline="always")(fn) if _numba else fn
+
+
+@_jit_inline
+def _k_poly(P, n, Q, lit, E, w1, i1, j1, w2, p2, v2, q2, w3, p3, a3, b3, w4, p4, w5, w6, wl, c):
+    # value of A (P = 0) or B (P = 1); c = d/d(log mu_v) (3), d/dQ (10), literature weights
+    o = 36 * P
+    val = w6[P, 0]
+    for k in range(c.size):
+        c[k] = 0.0
+    for q in range(10):
+        val += w5[P, q] * Q[n, q]
+        c[3 + q] = w5[P, q]
+    for i in range(10):  # type 1: Q'WQ / 2, W symmetric with a zero diagonal
+        s = 0.0
+        for j in range(10):
+            s += w1[P, i, j] * Q[n, j]
+        c[3 + i] += s
+        val += 0.5 * s * Q[n, i]
+    for v in range(3):  # type 2, term k = 10 v + q
+        for q in range(10):
+            k = 10 * v + q
+            t = w2[P, k] * E[n, o + k]
+            val += t * Q[n, q]
+            c[v] += t * p2[P, k] * Q[n, q]
+            c[3 + q] += t
+    for v in range(3):  # type 4
+        t = w4[P, v] * E[n, o + 30 + v]
+        val += t
+        c[v] += t * p4[P, v]
+    for k in range(3):  # type 3
+        t = w3[P, k] * E[n, o + 33 + k]
+        val += t
+        c[a3[k]] += t * p3[P, k, 0]
+        c[b3[k]] += t * p3[P, k, 1]
+    for k in range(lit.shape[1]):
+        val += wl[P, k] * lit[n, k]
+        c[13 + k] = wl[P, k]
+    return val
+
+
+@_jit_inline
+def _k_poly_back(P, n, gv, gc, lp, Q, lit, E, i1, j1, w2, p2, v2, q2, w3, p3, a3, b3, w4, p4, g):
+    # accumulate d loss / d parameters of A or B from d loss / d value (gv) and / d c (gc)
+    g1, g2, gp2, g3, gp3, g4, gp4, g5, g6, gl = g
+    o = 36 * P
+    g6[P, 0] += gv
+    for q in range(10):
+        g5[P, q] += gv * Q[n, q] + gc[3 + q]
+    for i in range(10):  # d/dW_ij, W's entries taken as independent (autograd sums W_ij, W_ji)
+        a = 0.5 * gv * Q[n, i] + gc[3 + i]
+        for j in range(10):
+            g1[P, i, j] += a * Q[n, j]
+    for v in range(3):  # e = exp(p lp_v): de/dp = lp_v e
+        for q in range(10):
+            k = 10 * v + q
+            p, e = p2[P, k], E[n, o + k]
+            h = gv * Q[n, q] + gc[v] * p * Q[n, q] + gc[3 + q]
+            g2[P, k] += e * h
+            gp2[P, k] += w2[P, k] * e * (lp[n, v] * h + gc[v] * Q[n, q])
+    for v in range(3):
+        e = E[n, o + 30 + v]
+        h = gv + gc[v] * p4[P, v]
+        g4[P, v] += e * h
+        gp4[P, v] += w4[P, v] * e * (lp[n, v] * h + gc[v])
+    for k in range(3):
+        a, b, pa, pb, e = a3[k], b3[k], p3[P, k, 0], p3[P, k, 1], E[n, o + 33 + k]
+        h = gv + gc[a] * pa + gc[b] * pb
+        g3[P, k] += e * h
+        we = w3[P, k] * e
+        gp3[P, k, 0] += we * (lp[n, a] * h + gc[a])
+        gp3[P, k, 1] += we * (lp[n, b] * h + gc[b])
+    for k in range(lit.shape[1]):
+        gl[P, k] += gv * lit[n, k] + gc[13 + k]
+
+
+@_jit
+def _k_forward(Q, rows, lit, E, idx, prm, F, LF, Bv, C):
+    i1, j1, v2, q2, a3, b3 = idx
+    w1, w2, p2, w3, p3, w4, p4, w5, w6, wl = prm
+    K = rows.shape[1]
+    for n in range(Q.shape[0]):
+        c0, c1 = C[n, 0], C[n, 1]
+        A = _k_poly(
+            0, n, Q, lit, E, w1, i1, j1, w2, p2, v2, q2, w3, p3, a3, b3, w4, p4, w5, w6, wl, c0
+        )
+        B = _k_poly(
+            1, n, Q, lit, E, w1, i1, j1, w2, p2, v2, q2, w3, p3, a3, b3, w4, p4, w5, w6, wl, c1
+        )
+        f = A / B
+        F[n], Bv[n] = f, B
+        for d in range(6):
+            s = 0.0
+            for k in range(K):
+                s += (c0[k] - f * c1[k]) * rows[n, k, d]
+            LF[n, d] = s / B
+
+
+@_jit
+def _k_backward(lp, Q, rows, lit, E, idx, prm, F, Bv, C, gF, gL, gB, g):
+    i1, j1, v2, q2, a3, b3 = idx
+    w1, w2, p2, w3, p3, w4, p4, w5, w6, wl = prm
+    K = rows.shape[1]
+    g0, g1 = np.empty(K), np.empty(K)
+    for n in range(Q.shape[0]):
+        c0, c1 = C[n, 0], C[n, 1]
+        f, ib = F[n], 1.0 / Bv[n]
+        gf, gb = gF[n], gB[n]
+        for k in range(K):  # L_F = sum_k (c0_k - F c1_k) / B rows_k
+            gc = 0.0
+            for d in range(6):
+                gc += gL[n, d] * rows[n, k, d]
+            g0[k] = gc * ib
+            g1[k] = -f * gc * ib
+            gf -= gc * c1[k] * ib
+            gb -= gc * (c0[k] - f * c1[k]) * ib * ib
+        ga = gf * ib  # F = A / B
+        gb -= gf * f * ib
+        _k_poly_back(0, n, ga, g0, lp, Q, lit, E, i1, j1, w2, p2, v2, q2, w3, p3, a3, b3, w4, p4, g)
+        _k_poly_back(1, n, gb, g1, lp, Q, lit, E, i1, j1, w2, p2, v2, q2, w3, p3, a3, b3, w4, p4, g)
+
+
+@_jit
+def _k_exponents(lp, Pm, Z):
+    # Z = log_pos @ Pm without a (slow, skinny) matmul
+    for n in range(lp.shape[0]):
+        a, b, c = lp[n, 0], lp[n, 1], lp[n, 2]
+        for j in range(Pm.shape[1]):
+            Z[n, j] = a * Pm[0, j] + b * Pm[1, j] + c * Pm[2, j]
+
+
+_PARAMS = ("w1", "w2", "p2", "w3", "p3", "w4", "p4", "w5", "w6", "wl")
+
+
+def _exponent_matrix(idx, prm) -> np.ndarray:
+    """(3, 72) P with exp(log_pos @ P) = the 36 variable-power factors of A, then of B."""
+    _, _, v2, q2, a3, b3 = idx
+    _, _, p2, _, p3, _, p4, _, _, _ = prm
+    Pm = np.zeros((3, 72))
+    for P in range(2):
+        o = 36 * P
+        Pm[v2, o + np.arange(30)] = p2[P]
+        Pm[np.arange(3), o + 30 + np.arange(3)] = p4[P]
+        Pm[a3, o + 33 + np.arange(3)] += p3[P, :, 0]
+        Pm[b3, o + 33 + np.arange(3)] += p3[P, :, 1]
+    return Pm
+
+
+class _FusedRows(torch.autograd.Function):
+    """F, L_F, B of the closed form by the numba kernels, with their hand-derived backward.
+
+    The 72 exponentials a sample (types 2-4 of A and B) are one vectorized torch ``exp`` of
+    ``log_pos @ P`` (:func:`_exponent_matrix`); the kernels do the rest in one pass a
+    sample, saving the derivatives ``c`` of A and B for the backward.
+    """
+
+    @staticmethod
+    def forward(ctx, model, inputs, *params):
+        lp, Q, rows, lit = _kernel_arrays(inputs)
+        idx = model._kernel_index()
+        prm = tuple(p.detach().double().contiguous().numpy() for p in params)
+        E = np.empty((lp.shape[0], 72))
+        _k_exponents(lp, _exponent_matrix(idx, prm), E)
+        torch.from_numpy(E).exp_()  # vectorized exp, in place
+        n, K = rows.shape[:2]
+        F, LF, B, C = np.empty(n), np.empty((n, 6)), np.empty(n), np.empty((n, 2, K))
+        _k_forward(Q, rows, lit, E, idx, prm, F, LF, B, C)
+        ctx.state = (lp, Q, rows, lit, E, idx, prm, F, B, C, [p.dtype for p in params])
+        return torch.from_numpy(F), torch.from_numpy(LF), torch.from_numpy(B)
+
+    @staticmethod
+    def backward(ctx, gF, gL, gB):
+        lp, Q, rows, lit, E, idx, prm, F, B, C, dtypes = ctx.state
+        n = F.shape[0]
+        gF = np.zeros(n) if gF is None else np.ascontiguousarray(gF.double().numpy())
+        gL = np.zeros((n, 6)) if gL is None else np.ascontiguousarray(gL.double().numpy())
+        gB = np.zeros(n) if gB is None else np.ascontiguousarray(gB.double().numpy())
+        g = tuple(np.zeros_like(p) for p in prm)
+        _k_backward(lp, Q, rows, lit, E, idx, prm, F, B, C, gF, gL, gB, g)
+        del ctx.state
+        grads = tuple(torch.from_numpy(a).to(dt) for a, dt in zip(g, dtypes, strict=True))
+        return (None, None) + grads
+
+
+def _kernel_arrays(inputs: dict[str, torch.Tensor]):
+    """(log_pos, Q, rows, lit) as contiguous float64 numpy arrays (no copy when they are)."""
+    lp = inputs["log_pos"]
+    lit = inputs.get("lit")
+    if lit is None:
+        lit = torch.zeros(lp.shape[0], 0, dtype=torch.float64)
+    return tuple(
+        np.ascontiguousarray(t.detach().double().numpy())
+        for t in (lp, inputs["Q"], inputs["rows"], lit)
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -531,6 +785,7 @@ class CostWeights:
     mono_margin: float = 0.5  # cost III: least slope dF/dtheta (1/rad) along the sweeps
     lambda_pole: float = 100.0  # cost III: barrier keeping the denominator B >= b_min
     b_min: float = 0.5
+    exp_cap: float = 20.0  # cost II in training: exponent eta (d - delta) exact up to this
 
 
 def pearson(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -539,33 +794,70 @@ def pearson(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     return (xc * yc).sum() / torch.sqrt((xc * xc).sum() * (yc * yc).sum() + 1e-300)
 
 
+def penalty_ii(d: torch.Tensor, w: CostWeights, cap: float | None = None) -> torch.Tensor:
+    """phi of eq. 4.15 for deviations ``d = |L - L*|``; with ``cap``, overflow-free.
+
+    Exact: ``d`` if ``d <= delta``, else ``lambda3 exp(eta (d - delta))``. With ``cap`` the
+    exponent ``u = eta (d - delta)`` is evaluated exactly up to ``cap`` and continued linearly
+    (value and slope of the exponential at ``cap``) beyond it: equal to eq. 4.15 wherever
+    ``u <= cap`` (``d <= delta + cap / eta`` = 2000.1 with Table 4.5), monotonic, finite, and
+    with a bounded gradient. Without it a random start (rows of 1e4 and more on some samples)
+    gives costs of 1e60-1e250 or inf in float64 and gradients that overflow or swamp Adam.
+    """
+    u = w.eta * (d - w.delta)
+    if cap is None:
+        big = w.lambda3 * torch.exp(u)
+    else:
+        uc = u.clamp(max=cap)
+        big = w.lambda3 * torch.exp(uc) * (1.0 + (u - uc))
+    return torch.where(d <= w.delta, d, big)
+
+
 def cost_terms(
-    L: torch.Tensor, F: torch.Tensor, angle: torch.Tensor, dof: int, w: CostWeights = CostWeights()
+    L: torch.Tensor,
+    F: torch.Tensor,
+    angle: torch.Tensor,
+    dof: int,
+    w: CostWeights = CostWeights(),
+    cost: int | None = None,
 ) -> dict[str, torch.Tensor]:
     """All the cost components of 4.3.1 for rows L (N, 6), values F (N,), angles (N,).
 
     Returns ``mse`` (eq. 4.9), ``difference_penalty`` (eq. 4.10), ``correlation_penalty``
-    (eq. 4.13, 1 - |rho|), ``cost1`` (eq. 4.14), ``cost2`` (eqs. 4.15-4.16), ``mae`` (mean
-    |L - L*| over samples and the 6 elements, Table 4.7) and ``mse_full`` (the signed squared
-    error of the whole row, summed over the 6 elements, mean over samples; cost III).
+    (eq. 4.13, 1 - |rho|), ``cost1`` (eq. 4.14), ``cost2`` (eqs. 4.15-4.16, exact; may be
+    inf), ``cost2_train`` (the same with the exponent capped, see :func:`penalty_ii`; what
+    training minimizes), ``mae`` (mean |L - L*| over samples and the 6 elements, Table 4.7)
+    and ``mse_full`` (the signed squared error of the whole row, summed over the 6 elements,
+    mean over samples; cost III). ``cost`` 1, 2 or 3: only the terms that cost needs (the
+    training step).
     """
     target = torch.zeros(6, dtype=L.dtype)
     target[dof] = 1.0
-    others = torch.cat([L[:, :dof], L[:, dof + 1 :]], 1)
-    mse = (others**2).sum(1).mean()
-    diff = torch.relu(w.delta_min - (L[:, dof] - others.mean(1)).abs()).mean()
-    corr = 1.0 - pearson(F, angle).abs()
-    d = (L - target).abs()
-    phi = torch.where(d <= w.delta, d, w.lambda3 * torch.exp(w.eta * (d - w.delta)))
-    return {
-        "mse": mse,
-        "difference_penalty": diff,
-        "correlation_penalty": corr,
-        "cost1": mse + w.lambda1 * diff + w.lambda2 * corr,
-        "cost2": phi.sum(1).mean(),
-        "mae": d.mean(),
-        "mse_full": ((L - target) ** 2).sum(1).mean(),
-    }
+    out = {}
+    if cost in (None, 1):
+        others = torch.cat([L[:, :dof], L[:, dof + 1 :]], 1)
+        out["mse"] = (others**2).sum(1).mean()
+        out["difference_penalty"] = torch.relu(
+            w.delta_min - (L[:, dof] - others.mean(1)).abs()
+        ).mean()
+    if cost in (None, 1, 3):
+        out["correlation_penalty"] = 1.0 - pearson(F, angle).abs()
+    if cost in (None, 1):
+        out["cost1"] = (
+            out["mse"]
+            + w.lambda1 * out["difference_penalty"]
+            + w.lambda2 * out["correlation_penalty"]
+        )
+    d = (L - target).abs() if cost in (None, 2) else None
+    if cost is None:
+        out["cost2"] = penalty_ii(d, w).sum(1).mean()
+    if cost in (None, 2):
+        out["cost2_train"] = penalty_ii(d, w, w.exp_cap).sum(1).mean()
+    if cost is None:
+        out["mae"] = d.mean()
+    if cost in (None, 3):
+        out["mse_full"] = ((L - target) ** 2).sum(1).mean()
+    return out
 
 
 def monotonicity_penalty(F_sweeps: torch.Tensor, step_rad: float, margin: float) -> torch.Tensor:
@@ -640,9 +932,13 @@ class TrainConfig:
     """Options of one optimization (4.3, Table 4.5 defaults).
 
     ``axis`` "x" / "y" (R_x, R_y) or any of :data:`DOFS`; ``cost`` 1, 2 or 3; ``init``
-    "random" or "literature"; ``batch_size`` samples per Adam step (None: the whole set, one
-    step per epoch); the learning rate is multiplied by ``plateau_factor`` when the training
-    cost has not fallen by ``plateau_threshold`` (relative) for ``plateau_patience`` epochs.
+    "random" or "literature"; ``init_from`` a saved model folder to start from (4.3 step 1,
+    "loaded from a previously saved state", e.g. cost II from the cost-I model; its structure
+    is kept); ``batch_size`` samples per Adam step (None: the whole set, one step per epoch);
+    the learning rate is multiplied by ``plateau_factor`` when the training cost has not
+    fallen by ``plateau_threshold`` (relative) for ``plateau_patience`` epochs. ``dtype``
+    "auto" is float32 for every cost (cost II is overflow-free with its capped exponent,
+    :func:`penalty_ii`; the cost itself is summed in float64).
     """
 
     axis: str = "x"
@@ -654,13 +950,14 @@ class TrainConfig:
     structure_literature: tuple[str, ...] = ()
     signed_powers: bool = False
     init: str = "random"
+    init_from: str | None = None
     seed: int = 0
     plateau_factor: float = 0.5
     plateau_patience: int = 10
     plateau_threshold: float = 1e-3
     min_learning_rate: float = 1e-5
     grad_clip: float = 10.0
-    dtype: str = "auto"  # float32, float64; auto: float64 for cost II (its exp overflows)
+    dtype: str = "auto"  # float32, float64; auto: float32
     threads: int = 1
 
     def check(self) -> None:
@@ -693,7 +990,7 @@ def _cost_of(terms: dict, cost: int, mono: torch.Tensor | None, w: CostWeights) 
     if cost == 1:
         return terms["cost1"]
     if cost == 2:
-        return terms["cost2"]
+        return terms["cost2_train"]
     out = terms["mse_full"] + w.lambda2 * terms["correlation_penalty"]
     return out if mono is None else out + w.lambda_mono * mono
 
@@ -742,12 +1039,16 @@ def train(
     torch.set_num_threads(max(1, int(config.threads)))
     dof = dof_index(config.axis)
     w = config.weights
-    auto = "float64" if config.cost == 2 else "float32"
-    dtype = (
-        torch.float32
-        if (config.dtype == "auto" and auto == "float32") or config.dtype == "float32"
-        else torch.float64
-    )
+    if model is None and config.init_from:
+        model, _ = load_model(config.init_from)
+        st = model.structure
+        if (
+            config.structure_literature and tuple(config.structure_literature) != st.literature
+        ) or (config.signed_powers and not st.signed_powers):
+            raise InputError(
+                f"{config.init_from}: its structure (literature {list(st.literature)}, signed "
+                f"powers {st.signed_powers}) differs from the one asked for"
+            )
     if model is None:
         structure = FunctionStructure(
             moment_scales(train_data), tuple(config.structure_literature), config.signed_powers
@@ -758,6 +1059,9 @@ def train(
         else:
             model.init_random(config.seed)
     model = model.double()
+    fused = not model.structure.signed_powers and _kernels() is not None
+    auto = torch.float64 if fused else torch.float32  # the fused kernels work in float64
+    dtype = {"float64": torch.float64, "float32": torch.float32}.get(config.dtype, auto)
     gen = torch.Generator().manual_seed(int(config.seed))
     perm = torch.randperm(train_data.n, generator=gen)  # shuffled once; batches drawn below
     inputs = model.fast_inputs(train_data.mu[perm], train_data.L_mu[perm])
@@ -782,7 +1086,7 @@ def train(
     n_tr = train_data.n
     bs = n_tr if config.batch_size is None else min(int(config.batch_size), n_tr)
     starts = torch.arange(0, n_tr - bs + 1, bs)
-    key = {1: "cost1", 2: "cost2", 3: "cost3"}[config.cost]
+    key = {1: "cost1", 2: "cost2_train", 3: "cost3"}[config.cost]
     hist: dict[str, list[float]] = {"epoch": [], "train_cost": [], "val_cost": [], "lr": []}
     for k in ("mse", "difference_penalty", "correlation_penalty", "mae", "monotonicity"):
         hist["val_" + k] = []
@@ -794,7 +1098,8 @@ def train(
         for s in starts[torch.randperm(len(starts), generator=gen)].tolist():
             batch = {k: v[s : s + bs] for k, v in inputs.items()}
             F, L, B = model.fast_value_and_interaction(batch, denominator=True)
-            terms = cost_terms(L.double(), F.double(), angle_tr[s : s + bs, dof].double(), dof, w)
+            ang = angle_tr[s : s + bs, dof].double()
+            terms = cost_terms(L.double(), F.double(), ang, dof, w, config.cost)
             mono = None
             if sweeps is not None:
                 Fs = model(sweeps[0]).reshape(sweeps[2])
