@@ -288,3 +288,52 @@ def test_few_polygon_quadrature_path_equals_the_batched_recursion(monkeypatch):
     many = polygon_moments(polys, order=6)
     np.testing.assert_allclose(few.m, many.m, rtol=1e-12, atol=1e-22)
     np.testing.assert_allclose(few.mu, many.mu, rtol=1e-11, atol=1e-24)
+
+
+def test_coverage_moments_of_a_binary_mask_equal_mask_moments():
+    from momentvs.moments import coverage_moments
+
+    K = Intrinsics(600.0, 610.0, 40.3, 31.7)
+    rng = np.random.default_rng(2)
+    mask = np.zeros((60, 80), np.uint8)
+    mask[10:50, 15:70] = 1
+    mask[rng.random(mask.shape) < 0.1] = 0
+    for pixel in ("area", "point"):
+        a = coverage_moments(mask.astype(float), K, pixel=pixel)
+        b = mask_moments(mask, K, pixel=pixel)
+        assert np.allclose(a.m, b.m, rtol=1e-10, atol=1e-18)
+        assert np.allclose(a.mu, b.mu, rtol=1e-9, atol=1e-20)
+
+
+def test_coverage_moments_of_an_antialiased_polygon_beat_its_binary_mask():
+    from momentvs.moments import coverage_moments
+    from momentvs.sim.render import coverage
+
+    K = Intrinsics(600.0, 600.0, 80.0, 60.0)
+    uv = np.array([[20.3, 15.1], [130.7, 22.4], [118.2, 101.9], [62.5, 70.3], [31.9, 95.6]])
+    cov = coverage(uv, (0, 0, 160, 120))
+    exact = polygon_moments((uv - [K.cx, K.cy]) / K.fx, order=4)
+    soft = coverage_moments(cov, K, order=4)
+    hard = mask_moments(cov >= 0.5, K, order=4)
+    for name in ("m00", "xg", "yg"):
+        e_soft = abs(getattr(soft, name) - getattr(exact, name))
+        e_hard = abs(getattr(hard, name) - getattr(exact, name))
+        assert e_soft < 0.05 * e_hard, (name, e_soft, e_hard)
+    for i, j in ((2, 0), (1, 1), (0, 2), (3, 0), (2, 1), (1, 2), (0, 3)):
+        n = i + j
+        scale = max(abs(exact.mu[p, n - p]) for p in range(n + 1))  # the order's magnitude
+        e_soft = abs(soft.mu[i, j] - exact.mu[i, j]) / scale
+        e_hard = abs(hard.mu[i, j] - exact.mu[i, j]) / scale
+        # partly covered pixels spread their share over the whole pixel: a bias ~ 1e-4 of the
+        # order's magnitude here, where a binary mask errs by up to a few 1e-4 either way
+        assert e_soft < 5e-4, (i, j, e_soft, e_hard)
+
+
+def test_coverage_moments_reject_bad_weights():
+    from momentvs.moments import coverage_moments
+
+    K = Intrinsics(600.0, 600.0, 5.0, 5.0)
+    for bad, msg in ((np.zeros((4, 4)), "empty"), (-np.ones((4, 4)), ">= 0"),
+                     (np.full((4, 4), np.nan), "NaN"), (np.ones(4), "2-D")):  # fmt: skip
+        with pytest.raises(InputError, match=msg):
+            coverage_moments(bad, K)

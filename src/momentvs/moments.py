@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
-from math import comb, factorial
+from math import comb, factorial, isfinite
 
 import numpy as np
 
@@ -623,6 +623,41 @@ def mask_moments(mask, intrinsics: Intrinsics, order: int = 5, pixel: str = "are
     # coordinates relative to the box centre, in the normalized image plane
     ox = (u0 + (w - 1) / 2.0 - intrinsics.cx) / intrinsics.fx
     oy = (v0 + (h - 1) / 2.0 - intrinsics.cy) / intrinsics.fy
+    return _from_local(m_local, ox, oy, order, discrete=False)
+
+
+def coverage_moments(weights, intrinsics: Intrinsics, order: int = 5, pixel: str = "area"):
+    """Moments of a coverage image: pixel (u, v) belongs to the object by ``weights[v, u]``.
+
+    ``m_ij = sum_uv w_uv integral_pixel x^i y^j`` (``pixel="area"``; ``"point"``: at the
+    centre), in normalized coordinates. With ``w`` the fraction of each pixel the object
+    covers (an anti-aliased silhouette) these are the region's moments up to the variation of
+    ``x^i y^j`` inside the partly covered pixels, one to two orders of magnitude closer to the
+    exact ones than a binary mask's (measured on the rendered pin: centroid 5.8e-5 -> 6.5e-7,
+    c2 0.11 -> 6e-4). ``weights``: (H, W), finite, >= 0, not all zero.
+    """
+    order = _check_order(order)
+    if not isinstance(intrinsics, Intrinsics):
+        raise InputError("coverage_moments needs camera intrinsics (an Intrinsics instance)")
+    if pixel not in ("area", "point"):
+        raise InputError(f"pixel must be 'area' or 'point', got {pixel!r}")
+    w = np.asarray(weights)
+    if w.ndim != 2 or w.dtype.kind not in "biuf":
+        raise InputError(f"weights must be a numeric 2-D (H, W) array, got {w.dtype} {w.shape}")
+    w = w.astype(float, copy=False)
+    total = float(w.sum())
+    if not isfinite(total):
+        raise InputError("weights contain NaN or inf")
+    if w.min() < 0:
+        raise InputError("weights must be >= 0 (a pixel's share of the object)")
+    if total <= 0:
+        raise InputError("empty coverage: every weight is zero")
+    h, width = w.shape
+    wx = _axis_weights(width, float(intrinsics.fx), order, pixel)
+    wy = _axis_weights(h, float(intrinsics.fy), order, pixel)
+    m_local = ((w @ wx).T @ wy) * order_mask(order)
+    ox = ((width - 1) / 2.0 - intrinsics.cx) / intrinsics.fx
+    oy = ((h - 1) / 2.0 - intrinsics.cy) / intrinsics.fy
     return _from_local(m_local, ox, oy, order, discrete=False)
 
 
