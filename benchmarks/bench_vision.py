@@ -3,10 +3,11 @@
 Run: ``python benchmarks/bench_vision.py``. Prints medians of:
 
 * the pipeline on a 1280x720 frame while tracking and on the full frame (targets 0.5 ms, 2 ms),
-  with the share of :func:`momentvs.moments.mask_moments` in it;
+  with the share of its moments (step 6, compiled) and :func:`momentvs.moments.mask_moments`;
 * the same steps written with scikit-image, as the thesis did (baseline, same run);
 * render + pipeline at 640x480 in frames/s (target 2,500/s), clean and realistic, with the
-  share of the exact-coverage rasterization and of the 3-channel segmentation (cv2.inRange);
+  share of the exact-coverage rasterization (compiled kernel and numpy reference) and of the
+  3-channel segmentation (cv2.inRange), and the renderer's numpy path in the same run;
 * a frame copy, the floor of any frame-producing step.
 """
 
@@ -17,6 +18,7 @@ import time
 import cv2
 import numpy as np
 
+import momentvs.sim.render as render_module
 from momentvs.camera import camera_preset
 from momentvs.geometry import pose_from_thesis
 from momentvs.moments import mask_moments
@@ -64,20 +66,26 @@ def skimage_pipeline(rgb, lower, upper, threshold=0, order=5):
 
 def _print_shares(renderer, pipe, pose, target, K, lower, upper) -> None:
     """Time of the exact-coverage rasterization and of the segmentation of the tracking ROI."""
+    from momentvs.sim import raster
+
     T = camera_from_target(pose)
     uv = K.to_pixels(project_outline(T, target))
     bounds = _bounds(uv)
     box = _box(bounds, K.width, K.height, 1)
     t_cov = _median_us(lambda: _coverage8(uv, box, bounds))
     frame = renderer.render(T)
+    lut = renderer._lut(renderer.target.plate_colour, renderer.target.colour)[:, 0]
+    bufs, views = renderer._raster_buffers(), renderer._views(frame)
+    t_draw = _median_us(lambda: raster.draw(uv, *box, *bufs, lut, *views))
     pipe.reset()
     pipe.process(frame)
     u0, v0, u1, v1 = pipe.process(frame).roi
     roi = frame[v0:v1, u0:u1]
     t_seg = _median_us(lambda: cv2.inRange(roi, lower, upper))
     print(
-        f"  of which: exact coverage {t_cov:.1f} us ({box[2] - box[0]}x{box[3] - box[1]} px), "
-        f"cv2.inRange on the {u1 - u0}x{v1 - v0} ROI {t_seg:.1f} us"
+        f"  of which: exact coverage + blend {t_draw:.1f} us compiled "
+        f"(numpy reference, coverage only: {t_cov:.1f} us; {box[2] - box[0]}x{box[3] - box[1]} "
+        f"px), cv2.inRange on the {u1 - u0}x{v1 - v0} ROI {t_seg:.1f} us"
     )
 
 
@@ -94,13 +102,17 @@ def main() -> None:
     t_track = _median_us(lambda: pipe.process(frame720))
     assert pipe.process(frame720).tracked
     t_full = _median_us(lambda: pipe.process(frame720, full_frame=True))
-    K_roi = res._mask
-    t_mom = _median_us(lambda: mask_moments(K_roi, K720))
+    blk, (ou, ov) = res._mask, res._mask_origin
+    t_mom = _median_us(lambda: pipe._moments(blk, ou, ov, (ou + 100.0, ov + 100.0)))
+    t_ref = _median_us(lambda: mask_moments(blk, K720))
     bbox = res.bbox
     print(f"1280x720, target at 300 mm (bbox {bbox[2]}x{bbox[3]} px):")
     print(f"  pipeline, tracking ROI      {t_track:8.1f} us   (target <= 500 us)")
     print(f"  pipeline, full frame        {t_full:8.1f} us   (target <= 2000 us)")
-    print(f"    of which mask_moments     {t_mom:8.1f} us   (order 5, on the target's box)")
+    print(
+        f"    of which moments          {t_mom:8.1f} us   (order 5, compiled; mask_moments on "
+        f"the same block {t_ref:.1f} us)"
+    )
     lower, upper = np.array(cfg.lower), np.array(cfg.upper)
     sk = skimage_pipeline(frame720, lower, upper)
     assert sk is not None
@@ -136,10 +148,15 @@ def main() -> None:
         t_step = _median_us(step, n=800)
         valid = sum(step().valid for _ in range(len(poses)))
         t_render = _median_us(lambda r=renderer, o=out: r.render(camera_pose=poses[0], out=o))
+        render_module._KERNELS[:] = [None]  # the numpy path, for comparison
+        try:
+            t_numpy = _median_us(lambda r=renderer, o=out: r.render(camera_pose=poses[0], out=o))
+        finally:
+            render_module._KERNELS[:] = []
         print(
             f"640x480 {profile:9s} render + pipeline {1e6 / t_step:8.0f} frames/s "
-            f"({t_step:.1f} us; render alone {t_render:.1f} us; valid {valid}/{len(poses)})"
-            + ("   (target >= 2500/s)" if profile == "clean" else "")
+            f"({t_step:.1f} us; render alone {t_render:.1f} us, its numpy path {t_numpy:.1f} us; "
+            f"valid {valid}/{len(poses)})" + ("   (target >= 2500/s)" if profile == "clean" else "")
         )
         if profile == "clean":
             _print_shares(renderer, p, poses[0], target, K, lower, upper)

@@ -222,3 +222,140 @@ def test_partly_visible_target_uses_the_clipping_path():
     expect = t.plate_colour[c] + cov * (t.colour[c] - t.plate_colour[c])
     inside = cov > 1e-9
     assert np.abs(frame[..., c][inside] - expect[inside]).max() <= 1.0
+
+
+# --- compiled kernels (momentvs.sim.raster) against the numpy reference -------------------------
+
+
+def _frame_buffers(h=240, w=320):
+    from momentvs.sim.render import Renderer as _R  # noqa: F401  (same buffers as the renderer)
+
+    acc = np.zeros((h, w + 1))
+    flags = np.zeros((h, (w + 8) // 8 * 8), np.uint8)
+    out = np.zeros((h, w, 3), np.uint8)
+    flat = out.reshape(-1)
+    return acc, flags, out, flat
+
+
+def _test_polygons(rng, n=120, h=240, w=320):
+    for i in range(n):
+        poly = _random_polygon(rng, rng.uniform(-30, [w + 30, h + 30]), rng.uniform(1, 120))
+        if i % 4 == 1:
+            poly = np.round(poly * 2) / 2  # vertices on grid lines and pixel centres
+        elif i % 4 == 2:
+            poly = np.round(poly)
+        elif i % 4 == 3:
+            poly = poly[::-1].copy()  # the other orientation
+        yield poly
+
+
+def test_kernel_coverage_equals_the_numpy_reference():
+    from momentvs.sim import raster
+
+    rng = np.random.default_rng(11)
+    for poly in _test_polygons(rng):
+        for box in [(0, 0, 320, 240), (40, 30, 130, 200), (100, 0, 101, 240)]:
+            ref = coverage(poly, box)
+            assert np.abs(raster.coverage(poly, *box) - ref).max() < 1e-9
+
+
+def test_kernel_draw_is_the_rounded_coverage_blend():
+    """draw() writes lut[rint(255 coverage)] where that is > 0 and leaves the rest alone."""
+    from momentvs.sim import raster
+    from momentvs.sim.render import _box as box_of
+
+    acc, flags, out, flat = _frame_buffers()
+    words, words8 = flat.view(np.uint64), flags.view(np.uint64)
+    rng = np.random.default_rng(12)
+    levels = np.arange(256)
+    lut = np.stack([levels, 255 - levels, levels // 2], axis=1).astype(np.uint8)
+    for poly in _test_polygons(rng):
+        box = box_of((*poly.min(axis=0), *poly.max(axis=0)), 320, 240, 1)
+        if box[2] <= box[0] or box[3] <= box[1]:
+            continue
+        out[:] = (0, 9, 9)
+        raster.draw(poly, *box, acc, flags, words8, lut, flat, words)
+        x = 255 * coverage(poly, box)
+        k = np.rint(x).astype(int)
+        expect = np.zeros(out.shape, int) + (0, 9, 9)
+        region = expect[box[1] : box[3], box[0] : box[2]]
+        region[k > 0] = lut[k[k > 0]]
+        got = out.astype(int)
+        # exact, but where 255 coverage sits on a rounding tie (the sums' last bit decides)
+        tie = np.zeros(out.shape[:2], bool)
+        tie[box[1] : box[3], box[0] : box[2]] = np.abs(x - np.floor(x) - 0.5) < 1e-9
+        assert np.array_equal(got[~tie], expect[~tie])
+        assert np.abs(got[tie, 0] - expect[tie, 0]).max(initial=0) <= 1
+        assert not acc.any() and not flags.any()  # the buffers are left clean
+
+
+def test_kernel_paste_copies_inside_and_blends_the_edge():
+    from momentvs.sim import raster
+    from momentvs.sim.render import _box as box_of
+
+    acc, flags, out, flat = _frame_buffers()
+    words, words8 = flat.view(np.uint64), flags.view(np.uint64)
+    rng = np.random.default_rng(13)
+    src = rng.integers(0, 256, out.shape).astype(np.uint8)
+    sflat = src.reshape(-1)
+    for poly in _test_polygons(rng, 60):
+        box = box_of((*poly.min(axis=0), *poly.max(axis=0)), 320, 240, 1)
+        if box[2] <= box[0] or box[3] <= box[1]:
+            continue
+        before = rng.integers(0, 256, out.shape).astype(np.uint8)
+        out[:] = before
+        raster.paste(poly, *box, acc, flags, words8, sflat, sflat.view(np.uint64), flat, words)
+        x = np.zeros(out.shape[:2])
+        x[box[1] : box[3], box[0] : box[2]] = 255 * coverage(poly, box)
+        k = np.rint(x).astype(int)
+        tie = np.abs(x - np.floor(x) - 0.5) < 1e-9  # the sums' last bit decides the level
+        expect = (before * (255 - k[..., None]) + src.astype(int) * k[..., None] + 127) // 255
+        assert np.array_equal(out[~tie], expect[~tie])
+        assert np.abs(out.astype(int) - expect).max() <= 1
+        assert np.array_equal(out[(k == 255) & ~tie], src[(k == 255) & ~tie])
+
+
+def test_fast_render_equals_the_numpy_path():
+    """The compiled path (projection, boxes, rasterization) renders what the numpy path does."""
+    import momentvs.sim.render as R
+
+    poses = [(307.5, 0, 300, 180, 0, 0), (320, 15, 280, 185, -4, 30), (307.5, 95, 300, 180, 0, 0)]
+    poses += [(300, -10, 310, 190, 6, 40), (307.5, 0, 60, 180, 0, 0)]  # close: plate clipped
+    for name in ("pin", "bracket", "arrow"):
+        r = Renderer(name, K)
+        for pose in poses:
+            P = pose_from_thesis(*pose)
+            fast = r.render(camera_pose=P)
+            R._KERNELS[:] = [None]
+            try:
+                ref = r.render(camera_pose=P)
+            finally:
+                R._KERNELS[:] = []
+            diff = np.abs(fast.astype(int) - ref)
+            assert diff.max() <= 1 and (diff > 0).mean() < 1e-4, (name, pose)
+    # a non-contiguous out buffer (rows of a wider image) takes the numpy path
+    buf = np.zeros((480, 700, 3), np.uint8)[:, :640]
+    T = camera_from_target(desired_camera_pose())
+    assert np.abs(r.render(T, out=buf).astype(int) - r.render(T)).max() <= 1
+
+
+def test_realistic_fast_path_keeps_the_profile():
+    """Realistic frames: shaded, noisy plate around a freshly drawn, blurred, noisy target."""
+    T = camera_from_target(desired_camera_pose())
+    r = Renderer("pin", K, "realistic", seed=3)
+    frames = [r.render(T) for _ in range(4)]
+    t = load_target("pin")
+    clean = Renderer("pin", K).render(T).astype(int)
+    mask = cv2_in_range(clean, t)
+    for f in frames:
+        d = f.astype(int) - clean
+        assert 0.5 < np.abs(d[mask]).mean() < 12  # noise, lighting, blur on the target
+        plate = np.all(clean == t.plate_colour, axis=2)
+        assert d[plate].std() > 1.5  # sensor noise on the plate as well
+    assert not np.array_equal(frames[0][mask], frames[1][mask])  # fresh noise on the target
+
+
+def cv2_in_range(frame, t):
+    import cv2
+
+    return cv2.inRange(frame.astype(np.uint8), t.seg_lower, t.seg_upper) > 0

@@ -241,3 +241,50 @@ def test_mask_moments_from_runs_equal_the_pixel_sums(pixel):
         got = mask_moments(mask, intr, pixel=pixel)
         np.testing.assert_allclose(got.m, ref, rtol=1e-10, atol=1e-13 * np.abs(ref).max())
         np.testing.assert_allclose(mask_moments(mask > 0, intr, pixel=pixel).m, got.m, rtol=0)
+
+
+@pytest.mark.parametrize("pixel", ["area", "point"])
+def test_block_moments_kernel_equals_mask_moments(pixel):
+    """The pipeline's compiled step 6 against mask_moments, on widths with and without words."""
+    from momentvs.sim.raster import block_moments
+
+    rng = np.random.default_rng(4)
+    intr = Intrinsics(612.4, 610.6, 320.3, 237.8)
+    for t in range(60):
+        h, w8 = int(rng.integers(1, 50)), 8 * int(rng.integers(1, 10))
+        width = int(rng.integers(1, w8 + 1))
+        blk = np.zeros((h, w8), np.uint8)
+        if t % 2:
+            blk[:, :width] = (rng.random((h, width)) < 0.6) * 255
+        else:
+            for v in range(h):
+                a, b = sorted(rng.integers(0, width + 1, 2))
+                blk[v, a:b] = 255
+        if not blk.any():
+            continue
+        u0, v0 = int(rng.integers(0, 300)), int(rng.integers(0, 200))
+        local = Intrinsics(intr.fx, intr.fy, intr.cx - u0, intr.cy - v0)
+        ref = mask_moments(blk[:, :width], local, pixel=pixel)
+        for words in (blk.view(np.uint64), np.zeros((0, 0), np.uint64)):
+            out = np.empty((2, 6, 6))
+            args = (u0 + width / 2, v0 + h / 2, intr.fx, intr.fy, intr.cx, intr.cy)
+            block_moments(blk, words, width, u0, v0, *args, pixel == "point", out)
+            np.testing.assert_allclose(out[0], ref.m, rtol=1e-10, atol=1e-16)
+            np.testing.assert_allclose(out[1], ref.mu, rtol=1e-8, atol=1e-14 * abs(ref.mu).max())
+
+
+def test_tracking_equals_full_frame_realistic_and_moving():
+    """Tracking (tight ROI, fallbacks) gives the full-frame results on realistic frames too."""
+    r = Renderer("pin", K, "realistic", seed=2)
+    tracked = ImagePipeline(PipelineConfig.for_target("pin"), K)
+    full = ImagePipeline(PipelineConfig.for_target("pin", tracking=False), K)
+    n = 0
+    for s in np.linspace(0, 1, 40):
+        pose = (307.5 + 30 * np.sin(4 * s), 20 * np.sin(6 * s), 300 - 40 * s, 180, 3 * s, 120 * s)
+        frame = r.render(camera_pose=pose_from_thesis(*pose))
+        a, b = tracked.process(frame), full.process(frame)
+        assert a.reason is b.reason and a.bbox == b.bbox
+        assert np.allclose(a.moments.m, b.moments.m, rtol=1e-12, atol=1e-18)
+        assert np.array_equal(a.mask, b.mask)
+        n += a.tracked
+    assert n >= 30

@@ -75,7 +75,9 @@ class PipelineConfig:
     tracking : bool
         Process a region of interest around the last detection.
     roi_margin_px : int
-        ROI = last bounding box grown by ``max(roi_margin_px, roi_margin_frac * size)``.
+        ROI = last bounding box grown by ``max(roi_margin_px, roi_margin_frac * size)`` plus
+        twice the last frame-to-frame shift of the box (10 % of its size after a fresh
+        detection), so that a fast target stays inside.
     roi_margin_frac : float
     roi_edge_px : int
         Fall back to the full frame when in-range pixels come this close to an ROI edge that
@@ -93,8 +95,8 @@ class PipelineConfig:
     order: int = 5
     pixel: str = "area"
     tracking: bool = True
-    roi_margin_px: int = 16
-    roi_margin_frac: float = 0.15
+    roi_margin_px: int = 8
+    roi_margin_frac: float = 0.05
     roi_edge_px: int = 3
     full_frame_every: int = 0
 
@@ -160,6 +162,22 @@ class VisionResult:
         return full
 
 
+_NO_WORDS = np.zeros((0, 0), np.uint64)
+_KERNEL: list = []
+
+
+def _block_moments():
+    """:func:`momentvs.sim.raster.block_moments`, imported (with numba) on first use; None
+    without numba."""
+    if not _KERNEL:
+        try:
+            from .sim.raster import block_moments
+        except ImportError:  # pragma: no cover - numba is a dependency
+            block_moments = None
+        _KERNEL.append(block_moments)
+    return _KERNEL[0]
+
+
 def _resolve_intrinsics(intrinsics) -> Intrinsics:
     if isinstance(intrinsics, Intrinsics):
         return intrinsics
@@ -206,6 +224,7 @@ class ImagePipeline:
     def reset(self) -> None:
         """Forget the last detection (the next frame is processed in full)."""
         self._last_bbox: tuple[int, int, int, int] | None = None
+        self._motion: int | None = None  # how far the box moved between the last two frames
         self._since_full = 0
 
     # -- checks --------------------------------------------------------------------------------
@@ -248,7 +267,9 @@ class ImagePipeline:
         )
         if use_roi:
             bu, bv, bw, bh = self._last_bbox
-            grow = int(max(cfg.roi_margin_px, cfg.roi_margin_frac * max(bw, bh)))
+            size = max(bw, bh)
+            motion = self._motion if self._motion is not None else 0.1 * size
+            grow = int(max(cfg.roi_margin_px, cfg.roi_margin_frac * size) + 2 * motion)
             roi = (
                 max(bu - grow, 0),
                 max(bv - grow, 0),
@@ -264,7 +285,14 @@ class ImagePipeline:
         return self._remember(res)
 
     def _remember(self, res: VisionResult) -> VisionResult:
-        self._last_bbox = res.bbox if res.valid else None
+        last, new = self._last_bbox, res.bbox if res.valid else None
+        if last is None or new is None:
+            self._motion = None
+        else:  # the largest shift of an edge of the box
+            a, b = (last[0], last[1], last[0] + last[2], last[1] + last[3]), new
+            b = (b[0], b[1], b[0] + b[2], b[1] + b[3])
+            self._motion = max(abs(x - y) for x, y in zip(a, b, strict=True))
+        self._last_bbox = new
         return res
 
     def _run(self, rgb, roi, tracked: bool) -> VisionResult | None:
@@ -290,26 +318,34 @@ class ImagePipeline:
         p = self._pad
         a0, b0 = max(bu - p, 0), max(bv - p, 0)
         a1, b1 = min(bu + bw + p, u1 - u0), min(bv + bh + p, v1 - v0)
-        sub = seg[b0:b1, a0:a1]
-        opened = cv2.dilate(cv2.erode(sub, self._kernel), self._kernel)  # steps 2, 3
+        # a width of a multiple of 8 (where the ROI allows) lets step 6 read 8 pixels at once
+        grow = -(a1 - a0) % 8
+        right = min(grow, (u1 - u0) - a1)
+        a1 += right
+        a0 -= min(grow - right, a0)
+        # steps 2, 3: erosion then dilation (3x3), outside the block nothing is in range
+        binary = cv2.morphologyEx(seg[b0:b1, a0:a1], cv2.MORPH_OPEN, self._kernel)
         ou, ov = u0 + a0, v0 + b0  # frame coordinates of the processed block
-        if self._gray_is_identity:
-            binary = opened
-        else:
+        if not self._gray_is_identity:
             colour = rgb[ov : ov + (b1 - b0), ou : ou + (a1 - a0)]
-            segmented = cv2.bitwise_and(colour, colour, mask=opened)
+            segmented = cv2.bitwise_and(colour, colour, mask=binary)
             gray = cv2.transform(segmented, self._gray)  # step 4: mean of R, G, B
             _, binary = cv2.threshold(gray, cfg.gray_threshold, 255, cv2.THRESH_BINARY)  # step 5
         contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        areas = [cv2.contourArea(c) for c in contours]
-        big = [i for i, a in enumerate(areas) if a > cfg.min_area_px]
-        largest = max(range(len(areas)), key=areas.__getitem__) if areas else -1
+        if len(contours) == 1:
+            largest, area = 0, cv2.contourArea(contours[0])
+            n = int(area > cfg.min_area_px)
+        elif contours:
+            areas = [cv2.contourArea(c) for c in contours]
+            largest = max(range(len(areas)), key=areas.__getitem__)
+            area = areas[largest]
+            n = sum(a > cfg.min_area_px for a in areas)
+        else:
+            largest, area, n = -1, 0.0, 0
         bbox = None
         if largest >= 0:
             cu, cv_, cw, ch = cv2.boundingRect(contours[largest])
             bbox = (cu + ou, cv_ + ov, cw, ch)
-        area = float(areas[largest]) if largest >= 0 else 0.0
-        n = len(big)
         if n == 0:
             verdict = Verdict.TARGET_LOST
         elif n > 1:
@@ -322,15 +358,37 @@ class ImagePipeline:
         if tracked and verdict is not Verdict.OK:
             return None  # let the full frame decide
         if verdict is not Verdict.OK:
-            return VisionResult(verdict, None, bbox, area, n, roi, tracked, (h, w))
+            return VisionResult(verdict, None, bbox, float(area), n, roi, tracked, (h, w))
         if len(contours) > 1:  # keep the target only (holes stay holes)
             only = np.zeros_like(binary)
-            cv2.drawContours(only, contours, big[0], 255, cv2.FILLED)
+            cv2.drawContours(only, contours, largest, 255, cv2.FILLED)
             binary = cv2.bitwise_and(binary, only)
-        K = self.intrinsics
-        local = Intrinsics(K.fx, K.fy, K.cx - ou, K.cy - ov)
-        moments = mask_moments(binary, local, order=cfg.order, pixel=cfg.pixel)  # step 6
-        return VisionResult(verdict, moments, bbox, area, n, roi, tracked, (h, w), binary, (ou, ov))
+        centre = (u0 + bu + 0.5 * (bw - 1), v0 + bv + 0.5 * (bh - 1))
+        moments = self._moments(binary, ou, ov, centre)  # step 6
+        return VisionResult(
+            verdict, moments, bbox, float(area), n, roi, tracked, (h, w), binary, (ou, ov)
+        )
+
+    def _moments(self, binary: np.ndarray, ou: int, ov: int, centre) -> Moments:
+        """Moments of the 0/255 block ``binary`` at (ou, ov) in the frame (normalized coordinates).
+
+        Those of :func:`~momentvs.moments.mask_moments` (eqs. 2.15-2.16), by the compiled run
+        kernel :func:`momentvs.sim.raster.block_moments` (sums about ``centre``, in pixels),
+        or by ``mask_moments`` itself where numba is missing.
+        """
+        K, cfg = self.intrinsics, self.config
+        kernel = _block_moments()
+        if kernel is None:  # pragma: no cover - numba is a dependency
+            local = Intrinsics(K.fx, K.fy, K.cx - ou, K.cy - ov)
+            return mask_moments(binary, local, order=cfg.order, pixel=cfg.pixel)
+        hb, wb = binary.shape
+        words = binary.view(np.uint64) if wb % 8 == 0 else _NO_WORDS
+        out = np.empty((2, cfg.order + 1, cfg.order + 1))
+        kernel(
+            binary, words, wb, ou, ov, centre[0], centre[1], K.fx, K.fy, K.cx, K.cy,
+            cfg.pixel == "point", out,
+        )  # fmt: skip
+        return Moments(out[0], out[1], cfg.order, False)
 
     def stages(self, rgb) -> dict[str, np.ndarray]:
         """The intermediate images of thesis Fig. 3.2 on the full frame (for inspection).

@@ -58,6 +58,10 @@ DEFAULT_TARGET_POSE = pose_to_matrix(0.3075, 0.0, 0.0, 0.0, 0.0, 0.0)
 DESIRED_POSE_MM_DEG = (307.5, 0.0, 300.0, 180.0, 0.0, 0.0)
 DEFAULT_TABLE_COLOUR = (70, 72, 78)
 _NEAR = 1e-3  # metres: geometry closer to the camera plane than this is clipped / rejected
+_EYE4 = np.eye(4)
+_EYE4.flags.writeable = False
+_TARGET = DEFAULT_TARGET_POSE.copy()  # a private copy: checked once, here
+_TARGET.flags.writeable = False
 
 
 def desired_camera_pose() -> np.ndarray:
@@ -307,6 +311,23 @@ def _coverage8(uv, box, bounds) -> np.ndarray:
     return cv2.convertScaleAbs(_coverage_sums(uv, box, cv2.CV_32F, pieces), alpha=255.0)
 
 
+_KERNELS: list = []
+
+
+def _kernels():
+    """The compiled kernels of :mod:`momentvs.sim.raster`, or None without numba (numpy path).
+
+    Imported on the first frame: importing the renderer does not import numba.
+    """
+    if not _KERNELS:
+        try:
+            from . import raster
+        except ImportError:  # pragma: no cover - numba is a dependency
+            raster = None
+        _KERNELS.append(raster)
+    return _KERNELS[0]
+
+
 def _clip_near(pts: np.ndarray) -> np.ndarray:
     """Clip a convex-or-not polygon (P, 3) in the camera frame to Z >= near (Sutherland-Hodgman)."""
     out = []
@@ -326,6 +347,22 @@ def _bounds(uv: np.ndarray) -> tuple[float, float, float, float]:
     """(x0, y0, x1, y1): the extent of the points ``uv`` (V, 2), as plain floats."""
     (x0, y0), (x1, y1) = uv.min(axis=0).tolist(), uv.max(axis=0).tolist()
     return x0, y0, x1, y1
+
+
+_DETAIL_PX = 16  # realistic frames: fresh noise this far around the silhouette's box
+
+
+def _is_convex(poly: np.ndarray) -> bool:
+    """Whether the polygon (V, 2) is convex (all turns the same way)."""
+    d = np.roll(poly, -1, axis=0) - poly
+    cross = d[:, 0] * np.roll(d[:, 1], -1) - d[:, 1] * np.roll(d[:, 0], -1)
+    return bool(np.all(cross > 0) or np.all(cross < 0))
+
+
+def _int_boxes(boxes: np.ndarray) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The two boxes (u0, v0, u1, v1) of :func:`momentvs.sim.raster.project`, as Python ints."""
+    b = boxes.tolist()
+    return tuple(b[:4]), tuple(b[4:])
 
 
 def _box(bounds, width: int, height: int, pad: int) -> tuple[int, int, int, int]:
@@ -475,11 +512,34 @@ class Renderer:
             self._noise_pos = None
             self._backgrounds = [base]
         self._lut_cache: dict = {}
+        self._raster = None  # the rasterizer's accumulator and flags (zero between frames)
+        self._out_views = (None, None, None)
+        self._uv = self._puv = self._fill = None  # the projection kernel's outputs
+        self._plates = None  # realistic: the shaded, noisy plate over the frame (built lazily)
+        self._plate_convex = _is_convex(self.target.plate)
         # silhouette then plate vertices, homogeneous in the target frame: (X, Y, 0, 1)
         both = np.concatenate([self.target.outline, self.target.plate])
         self._points_h = np.column_stack([both, np.zeros(len(both)), np.ones(len(both))])
         self._n_outline = len(self.target.outline)
         self._K = self.intrinsics.matrix
+
+    def _raster_buffers(self):
+        """Accumulator (H, W + 1), touched-cell flags (H, W + 1 rounded up to 8) and the flags
+        as uint64 words, for :func:`momentvs.sim.raster.draw` (kept zero between frames)."""
+        if self._raster is None:
+            h, w = self.shape[:2]
+            flags = np.zeros((h, (w + 8) // 8 * 8), np.uint8)
+            self._raster = (np.zeros((h, w + 1)), flags, flags.view(np.uint64))
+        return self._raster
+
+    def _views(self, out: np.ndarray):
+        """The C-contiguous frame ``out`` flat (bytes) and as uint64 words (the same memory)."""
+        last, flat, words = self._out_views
+        if last is not out:
+            flat = out.reshape(-1)
+            words = flat[: flat.size // 8 * 8].view(np.uint64)
+            self._out_views = (out, flat, words)
+        return flat, words
 
     def _add_noise(self, region: np.ndarray, v0: int, u0: int) -> None:
         """Add signed noise from the precomputed tile at a random offset, in place, saturated."""
@@ -504,16 +564,17 @@ class Renderer:
             self._lut_cache[key] = lut
         return lut
 
-    def _jitter(self, T: np.ndarray) -> np.ndarray:
+    def _jitter(self) -> np.ndarray:
+        """This frame's perturbation J of the target frame (T -> T J; identity when clean)."""
         pr = self.profile
         if not (pr.jitter_m or pr.jitter_rad):
-            return T
+            return _EYE4
         rvec = self.rng.normal(0, pr.jitter_rad, 3)
         tvec = self.rng.normal(0, pr.jitter_m, 3)
         J = np.eye(4)
         J[:3, :3] = cv2.Rodrigues(rvec)[0]
         J[:3, 3] = tvec
-        return T @ J
+        return J
 
     def render(
         self,
@@ -535,12 +596,13 @@ class Renderer:
         if T_cam_target is None:
             if camera_pose is None:
                 raise InputError("give T_cam_target or camera_pose")
-            T = camera_from_target(camera_pose, target_pose)
+            C = _check_transform(camera_pose, "camera pose")
+            B = _TARGET if target_pose is None else _check_transform(target_pose, "target pose")
         else:
             if camera_pose is not None or target_pose is not None:
                 raise InputError("give T_cam_target or camera_pose/target_pose, not both")
-            T = _check_transform(T_cam_target, "T_cam_target")
-        T = self._jitter(T)
+            C, B = _EYE4, _check_transform(T_cam_target, "T_cam_target")
+        J = self._jitter()
         h, w = self.shape[:2]
         pr = self.profile
         if out is None:
@@ -548,19 +610,50 @@ class Renderer:
         elif out.shape != self.shape or out.dtype != np.uint8:
             raise InputError(f"out must be a uint8 array of shape {self.shape}")
         bgs = self._backgrounds
-        np.copyto(out, bgs[int(self.rng.integers(len(bgs)))] if len(bgs) > 1 else bgs[0])
+        self._variant = int(self.rng.integers(len(bgs))) if len(bgs) > 1 else 0
+        np.copyto(out, bgs[self._variant])
+        blur_pad = math.ceil(3 * pr.blur_sigma) + 1 if pr.blur_sigma else 0
 
-        # project with K [R | t]: the third coordinate is the depth
-        uvw = self._points_h @ (self._K @ T[:3]).T
+        # project with P = K [R | t]: the third coordinate is the depth
+        kern = _kernels()
+        fast = kern is not None and out.flags.c_contiguous
         n = self._n_outline
-        if uvw[:n, 2].min() <= _NEAR:
+        if fast:
+            if self._uv is None:
+                m = len(self._points_h) - n
+                self._uv = np.empty((n, 2))
+                self._puv = np.empty((2 * m, 2))
+                self._fill = np.empty((2 * m, 2), np.int32)
+                self._boxes = np.empty(8, np.int64)
+            ok, k, far = kern.project(
+                self._points_h, n, self._K, C, B, J, _NEAR, w, h, blur_pad,
+                self._uv, self._puv, self._fill, self._boxes,
+            )  # fmt: skip
+            uv, puv = self._uv, self._puv[:k]
+            if ok:
+                tbox, pbox = _int_boxes(self._boxes)
+        else:
+            T = (B if C is _EYE4 else camera_from_target(C, B)) @ J
+            uvw = self._points_h @ (self._K @ T[:3]).T
+            ok = uvw[:n, 2].min() > _NEAR
+            if ok:
+                uv = uvw[:n, :2] / uvw[:n, 2:]
+                plate3 = uvw[n:]
+                if plate3[:, 2].min() < _NEAR:
+                    plate3 = _clip_near(plate3)  # clipping commutes with the linear map K
+                puv = plate3[:, :2] / plate3[:, 2:]
+                tbox = _box(_bounds(uv), w, h, 1)
+                if len(puv):
+                    pb = _bounds(puv)
+                    lims = (w, h, w, h)
+                    clipped = [min(max(b, -1.0), lim) for b, lim in zip(pb, lims, strict=True)]
+                    pbox = _box(clipped, w, h, 1 + blur_pad)
+                    guard = 4.0 * max(w, h)
+                    far = min(pb) < -guard or max(pb) > guard
+        if not ok:
             raise InputError(
                 "the target is behind the camera (or crosses its plane): cannot render"
             )
-        uv = uvw[:n, :2] / uvw[:n, 2:]
-        plate3 = uvw[n:]
-        if plate3[:, 2].min() < _NEAR:
-            plate3 = _clip_near(plate3)  # clipping commutes with the linear map K
         if pr.colour_jitter:
             dc = self.rng.normal(0, pr.colour_jitter, 3)
             colour = tuple(
@@ -571,43 +664,106 @@ class Renderer:
         else:
             colour, plate_colour = self.target.colour, self.target.plate_colour
         # a plane has two sides: a target seen from below the table is drawn as well
-        if len(plate3) < 3:
+        if len(puv) < 3 or pbox[2] <= pbox[0] or pbox[3] <= pbox[1]:
             return out
-        puv = plate3[:, :2] / plate3[:, 2:]
-        blur_pad = math.ceil(3 * pr.blur_sigma) + 1 if pr.blur_sigma else 0
-        pb = _bounds(puv)
-        clipped = [min(max(b, -1.0), lim) for b, lim in zip(pb, (w, h, w, h), strict=True)]
-        pbox = _box(clipped, w, h, 1 + blur_pad)
-        if pbox[2] <= pbox[0] or pbox[3] <= pbox[1]:
-            return out
+        if fast and self._realistic and self._plate_convex and tbox[2] > tbox[0]:
+            g = blur_pad + _DETAIL_PX
+            detail = (
+                max(tbox[0] - g, 0), max(tbox[1] - g, 0), min(tbox[2] + g, w), min(tbox[3] + g, h)
+            )  # fmt: skip
+            if kern.box_inside(puv, len(puv), np.array(detail)):
+                self._render_detail(out, kern, uv, puv, pbox, tbox, detail, blur_pad, colour)
+                return out
         # plate: OpenCV's polygon fill (its edge is not measured; anti-aliased when realistic)
-        guard = 4.0 * max(w, h)
-        puv_fill = puv
-        if min(pb) < -guard or max(pb) > guard:
+        if far:
+            guard = 4.0 * max(w, h)
             puv_fill = _clip_box(puv, -guard, guard)
-        if len(puv_fill) >= 3:
-            fill_pts = np.rint(puv_fill * 4).astype(np.int32)
+            fill_pts = np.rint(puv_fill * 4).astype(np.int32) if len(puv_fill) >= 3 else None
+        elif fast:
+            fill_pts = self._fill[: len(puv)]
+        else:
+            fill_pts = np.rint(puv * 4).astype(np.int32)
+        if fill_pts is not None:
             line = cv2.LINE_AA if self._realistic else cv2.LINE_8
             cv2.fillPoly(out, [fill_pts], plate_colour, line, shift=2)
         # silhouette: exact coverage, blended linearly between plate and silhouette colours
-        bounds = _bounds(uv)
-        tbox = _box(bounds, w, h, 1)
         if tbox[2] > tbox[0] and tbox[3] > tbox[1]:
-            cov8 = _coverage8(uv, tbox, bounds)
-            region = out[tbox[1] : tbox[3], tbox[0] : tbox[2]]
-            blended = cv2.applyColorMap(cov8, self._lut(plate_colour, colour))
-            cv2.copyTo(blended, cov8, region)
+            lut = self._lut(plate_colour, colour)
+            if fast:
+                kern.draw(uv, *tbox, *self._raster_buffers(), lut[:, 0], *self._views(out))
+            else:
+                cov8 = _coverage8(uv, tbox, _bounds(uv))
+                region = out[tbox[1] : tbox[3], tbox[0] : tbox[2]]
+                cv2.copyTo(cv2.applyColorMap(cov8, lut), cov8, region)
         if self._realistic:
-            self._degrade(out, pbox)
+            self._degrade(out, pbox, tbox, blur_pad)
         return out
 
-    def _degrade(self, out: np.ndarray, box) -> None:
-        """Lighting, blur and sensor noise on the redrawn region (the rest is cached)."""
-        u0, v0, u1, v1 = box
+    def _plate_images(self) -> tuple[list, list]:
+        """The plate colour over the whole frame, shaded and noisy like the backgrounds (one per
+        background), flat and as words: the realistic frames copy their plate from it."""
+        if self._plates is None:
+            h, w = self.shape[:2]
+            pr = self.profile
+            flats, words = [], []
+            for i in range(len(self._backgrounds)):
+                img = np.empty(self.shape, np.uint8)
+                img[:] = self.target.plate_colour
+                if self._gain is not None:
+                    cv2.multiply(img, self._gain8, dst=img, scale=1.0 / 128.0)
+                if pr.noise_sigma:  # fixed, distinct offsets into the noise tile
+                    pad = self._noise_pos.shape[0] - h
+                    dv, du = (17 * i + 5) % pad, (29 * i + 11) % pad
+                    cv2.add(img, self._noise_pos[dv : dv + h, du : du + w], dst=img)
+                    cv2.subtract(img, self._noise_neg[dv : dv + h, du : du + w], dst=img)
+                flat = img.reshape(-1)
+                flats.append(flat)
+                words.append(flat[: flat.size // 8 * 8].view(np.uint64))
+            self._plates = (flats, words)
+        return self._plates
+
+    def _render_detail(self, out, kern, uv, puv, pbox, tbox, detail, pad, colour) -> None:
+        """Realistic frame, rendering only what matters: the plate is pasted (anti-aliased, by
+        exact coverage) from a cached shaded, noisy plate image; the region ``detail`` around
+        the silhouette, which lies inside the plate, is drawn afresh as the whole plate was:
+        uniform plate, silhouette, blur, lighting and new sensor noise."""
+        flats, words = self._plate_images()
+        i = self._variant
+        bufs = self._raster_buffers()
+        views = self._views(out)
+        kern.paste(puv, *pbox, *bufs, flats[i], words[i], *views)
+        plate_colour = self.target.plate_colour
+        u0, v0, u1, v1 = detail
+        cv2.rectangle(out, (u0, v0), (u1 - 1, v1 - 1), plate_colour, cv2.FILLED)
+        kern.draw(uv, *tbox, *bufs, self._lut(plate_colour, colour)[:, 0], *views)
         pr = self.profile
-        region = out[v0:v1, u0:u1]
         if pr.blur_sigma:
+            a0, b0 = max(tbox[0] - pad, 0), max(tbox[1] - pad, 0)
+            a1, b1 = min(tbox[2] + pad, out.shape[1]), min(tbox[3] + pad, out.shape[0])
+            region = out[b0:b1, a0:a1]
             cv2.GaussianBlur(region, (0, 0), pr.blur_sigma, dst=region)
+        region = out[v0:v1, u0:u1]
+        if self._gain is not None:
+            cv2.multiply(region, self._gain8[v0:v1, u0:u1], dst=region, scale=1.0 / 128.0)
+        if self._noise_pos is not None:
+            self._add_noise(region, v0, u0)
+
+    def _degrade(self, out: np.ndarray, box, detail, pad: int) -> None:
+        """Blur, lighting and sensor noise on the redrawn region ``box`` (the rest is cached).
+
+        The blur only changes the image near edges: it is applied to the silhouette's box
+        ``detail`` grown by ``pad`` (the plate around it is uniform there; the plate's own edge
+        is anti-aliased by its fill).
+        """
+        pr = self.profile
+        if pr.blur_sigma and detail[2] > detail[0] and detail[3] > detail[1]:
+            h, w = self.shape[:2]
+            a0, b0 = max(detail[0] - pad, 0), max(detail[1] - pad, 0)
+            a1, b1 = min(detail[2] + pad, w), min(detail[3] + pad, h)
+            region = out[b0:b1, a0:a1]
+            cv2.GaussianBlur(region, (0, 0), pr.blur_sigma, dst=region)
+        u0, v0, u1, v1 = box
+        region = out[v0:v1, u0:u1]
         if self._gain is not None:
             cv2.multiply(region, self._gain8[v0:v1, u0:u1], dst=region, scale=1.0 / 128.0)
         if self._noise_pos is not None:
