@@ -145,6 +145,18 @@ def test_tune_gains_saves_a_tuned_file_that_servo_sim_reads(tmp_path):
     assert set(load_tuned(f)) == {"liu", "tahri"}
 
 
+def test_shipped_tuned_gains_cover_the_classical_sets():
+    tuned = load_tuned()
+    for m in ("liu", "tahri", "chaumette", "pbvs"):
+        assert len(tuned[m]["gains"]) == 6 and all(g > 0 for g in tuned[m]["gains"])
+    r = runner.invoke(app, ["servo", "sim", "--method", "liu", "--pose", "A", "--gains", "tuned",
+                            "--duration", "2", *FAST, "--json"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    s = json.loads(r.stdout)
+    assert np.allclose(s["gains"], tuned["liu"]["gains"])
+    assert s["interaction"] == tuned["liu"]["interaction"]
+
+
 def test_plane_option_is_checked_and_reported():
     with pytest.raises(InputError, match="unknown plane"):
         SimConfig(plane="guess").check()

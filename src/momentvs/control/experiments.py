@@ -126,10 +126,13 @@ def save_tuned(result: dict, path) -> Path:
     if p.is_file():
         data = json.loads(p.read_text())
     cfg = result["config"]
+    fs = get_feature_set(result["method"])
     data["methods"][result["method"]] = {
         "gains": [round(float(g), 4) for g in result["best_gains"]],
         "interaction": cfg["interaction"] or get_feature_set(result["method"]).interaction,
-        "plane": cfg["plane"] or plane_mode(get_feature_set(result["method"]), None),
+        "plane": None
+        if isinstance(fs, PBVSFeatureSet | DNNFeatureSet)  # pose-based sets
+        else cfg["plane"] or plane_mode(fs, None),
         "features": result["features"],
         "held_out": result["held_out"]["best"],
         "held_out_default_gains": result["held_out"]["default"],
