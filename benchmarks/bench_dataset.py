@@ -5,7 +5,9 @@ Run: ``python benchmarks/bench_dataset.py [--full]``. Prints:
 * ``generate --render`` at 640x480 on 2 workers, clean and realistic profiles, samples/s
   (issue targets 5,000/s and 2,000/s; the thesis' RoboDK run made 9/s);
 * ``generate --exact`` on 2 workers end to end (file written), and the exact path's compute
-  alone in one process, samples/s (target 1,000,000/s);
+  alone in one process (the compiled kernel on all the process' CPUs), samples/s (target
+  1,000,000/s), with the numpy reference path's figure and the ratio, measured in the same run;
+  medians of several runs (the machine is shared), plus the kernel's CPU time per sample;
 * the file size per sample against the thesis' 405 MB / 434,528 = 932 bytes;
 * cleaning (IQR + DBSCAN noise, ``local`` method) of 100,000 exact samples (``--full``:
   600,000, about 2 minutes).
@@ -13,6 +15,7 @@ Run: ``python benchmarks/bench_dataset.py [--full]``. Prints:
 
 from __future__ import annotations
 
+import statistics
 import sys
 import tempfile
 import time
@@ -20,6 +23,7 @@ from pathlib import Path
 
 from momentvs.learn.clean import clean
 from momentvs.learn.dataset import GenerateConfig, compute_chunk, generate, load_dataset
+from momentvs.learn.exact_kernel import default_threads
 
 THESIS_BYTES_PER_SAMPLE = 405e6 / 434528
 
@@ -28,6 +32,17 @@ def _rate(fn, n: int) -> float:
     t0 = time.perf_counter()
     fn()
     return n / (time.perf_counter() - t0)
+
+
+def _median_rate(fn, n: int, repeats: int) -> tuple[float, float]:
+    """Median samples/s (wall clock) and median CPU microseconds per sample (all threads)."""
+    rates, cpus = [], []
+    for _ in range(repeats):
+        c0, t0 = time.process_time(), time.perf_counter()
+        fn()
+        rates.append(n / (time.perf_counter() - t0))
+        cpus.append((time.process_time() - c0) / n * 1e6)
+    return statistics.median(rates), statistics.median(cpus)
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
@@ -47,13 +62,18 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
             )
         n_e = 600_000
         pe = d / "exact.npz"
-        out["exact_2workers_per_s"] = _rate(
-            lambda: generate(pe, n_e, seed=1, mode="exact", workers=2), n_e
+        generate(d / "warm.npz", 64, seed=1, mode="exact")  # compile / load the kernel
+        out["exact_2workers_per_s"], _ = _median_rate(
+            lambda: generate(pe, n_e, seed=1, mode="exact", workers=2), n_e, 3
         )
         out["bytes_per_sample"] = pe.stat().st_size / n_e
         cfg = GenerateConfig(65536, 1, "d415-640x480", "pin", "clean", "exact", 65536)
-        compute_chunk(GenerateConfig(64, 1, cfg.camera, "pin", "clean", "exact", 64), 0)
-        out["exact_compute_1proc_per_s"] = _rate(lambda: compute_chunk(cfg, 0), cfg.n)
+        out["exact_compute_1proc_per_s"], out["exact_compute_cpu_us"] = _median_rate(
+            lambda: compute_chunk(cfg, 0), cfg.n, 7
+        )
+        out["exact_numpy_1proc_per_s"], _ = _median_rate(
+            lambda: compute_chunk(cfg, 0, reference=True), cfg.n, 3
+        )
         ds = load_dataset(pe)
         n_c = n_e if full else 100_000
         sub = ds.take(slice(0, n_c))
@@ -63,9 +83,13 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     print("generate --render, 640x480, 2 workers (target 5,000/s clean, 2,000/s realistic):")
     print(f"  clean      {out['render_clean_per_s']:10.0f} samples/s")
     print(f"  realistic  {out['render_realistic_per_s']:10.0f} samples/s")
-    print("generate --exact (target 1,000,000/s):")
+    ratio = out["exact_compute_1proc_per_s"] / out["exact_numpy_1proc_per_s"]
+    print(f"generate --exact (target 1,000,000/s; medians; {default_threads()} CPUs):")
     print(f"  2 workers, file written  {out['exact_2workers_per_s']:10.0f} samples/s")
-    print(f"  compute, one process     {out['exact_compute_1proc_per_s']:10.0f} samples/s")
+    print(f"  compute, one process     {out['exact_compute_1proc_per_s']:10.0f} samples/s "
+          f"(CPU {out['exact_compute_cpu_us']:.2f} us/sample)")  # fmt: skip
+    print(f"  numpy reference path     {out['exact_numpy_1proc_per_s']:10.0f} samples/s "
+          f"(compiled / numpy = {ratio:.1f}x)")  # fmt: skip
     print(f"file size: {out['bytes_per_sample']:.0f} bytes/sample "
           f"(thesis {THESIS_BYTES_PER_SAMPLE:.0f})")  # fmt: skip
     print(f"clean {n_c} samples: {out[f'clean_{n_c}_s']:.1f} s "

@@ -141,6 +141,76 @@ def test_invalid_samples_keep_their_reason(sampler):
     assert r["reason"].tolist() == [0, 3, 1]
 
 
+def _order_scaled_error(a, b):
+    """Largest |a - b| per sample and moment order, relative to the largest |b| of that order."""
+    order = np.add.outer(np.arange(6), np.arange(6))
+    worst = 0.0
+    for k in range(6):
+        sel = order == k
+        scale = np.abs(b[:, sel]).max(axis=1)
+        err = np.abs(a - b)[:, sel].max(axis=1)
+        assert np.all(err[scale == 0] == 0)  # mu10 = mu01 = 0 exactly
+        worst = max(worst, float((err[scale > 0] / scale[scale > 0]).max(initial=0.0)))
+    return worst
+
+
+def test_compiled_exact_path_equals_the_numpy_reference():
+    from momentvs.learn.dataset import GenerateConfig, compute_chunk
+
+    cfg = GenerateConfig(5000, 11, "d415-640x480", "pin", "clean", "exact", 5000)
+    ref = compute_chunk(cfg, 0, reference=True)
+    fast = compute_chunk(cfg, 0)
+    # same random numbers, same candidates accepted (BLAS may fuse multiply-adds: rounding)
+    np.testing.assert_allclose(fast["camera_pose"], ref["camera_pose"], rtol=0, atol=1e-14)
+    assert _order_scaled_error(fast["m"], ref["m"]) < 1e-12
+    assert _order_scaled_error(fast["mu"], ref["mu"]) < 1e-12
+    np.testing.assert_allclose(fast["area_px"], ref["area_px"], rtol=1e-12)
+    np.testing.assert_allclose(fast["plane"], ref["plane"], rtol=1e-12)
+    np.testing.assert_allclose(fast["pose"], ref["pose"], rtol=0, atol=1e-9)
+    assert np.array_equal(fast["reason"], ref["reason"])
+    assert np.array_equal(fast["valid"], ref["valid"])
+    assert np.all(fast["mu"][:, 1, 0] == 0) and np.all(fast["mu"][:, 0, 1] == 0)
+    assert set(fast) == set(ref) and all(fast[k].dtype == ref[k].dtype for k in ref)
+
+
+def test_compiled_exact_fields_of_given_poses_and_threads(sampler):
+    from momentvs.learn.dataset import MIN_AREA_PX
+    from momentvs.learn.exact_kernel import exact_fields, sample_exact
+
+    T, _ = sampler.sample(203, np.random.default_rng(4))  # not a multiple of the lanes
+    T[1, :3, 3] += T[1, :3, 0] * 0.5  # out of view
+    T[2, :3, 3] += -T[2, :3, 2] * 3.0  # too small
+    ref = exact_samples(sampler, T)
+    one = exact_fields(sampler, T, MIN_AREA_PX, threads=1)
+    two = exact_fields(sampler, T, MIN_AREA_PX, threads=2)
+    for k in one:
+        assert np.array_equal(one[k], two[k]), k  # bit for bit, whatever the threads
+    assert one["reason"][:3].tolist() == [0, 3, 1]
+    assert np.array_equal(one["reason"], ref["reason"])
+    assert _order_scaled_error(one["m"], ref["m"]) < 1e-12
+    assert _order_scaled_error(one["mu"], ref["mu"]) < 1e-12
+    np.testing.assert_allclose(one["pose"], pose_to_thesis(T), rtol=0, atol=1e-9)
+    a = sample_exact(sampler, 777, np.random.default_rng(9), MIN_AREA_PX, threads=1)
+    b = sample_exact(sampler, 777, np.random.default_rng(9), MIN_AREA_PX, threads=2)
+    assert np.array_equal(a[0], b[0]) and a[2] == b[2]
+    assert all(np.array_equal(a[1][k], b[1][k]) for k in a[1])
+    with pytest.raises(InputError, match="shape"):
+        exact_fields(sampler, T[:, :3], MIN_AREA_PX)
+    T[0, 0, 0] = np.nan
+    with pytest.raises(InputError, match="NaN"):
+        exact_fields(sampler, T, MIN_AREA_PX)
+
+
+def test_importing_momentvs_does_not_import_numba():
+    import subprocess
+    import sys
+
+    code = ("import sys, momentvs, momentvs.learn.dataset, momentvs.cli; "
+            "assert 'numba' not in sys.modules, 'numba imported'")  # fmt: skip
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+
+
 def test_determinism_across_workers_exact_and_render(tmp_path):
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
     generate(a, 2500, seed=5, mode="exact", chunk_size=500, workers=1)

@@ -58,7 +58,9 @@ def generate_command(
     exact: bool = typer.Option(
         False, "--exact/--render", help="Exact outline moments, or render + pipeline (default)."
     ),
-    workers: int = typer.Option(1, "--workers", help="Processes (the result does not change)."),
+    workers: int = typer.Option(
+        1, "--workers", help="Processes (--render) or threads (--exact); the result is the same."
+    ),
     chunk_size: int | None = typer.Option(
         None, "--chunk-size", help="Samples per chunk (default 2048 rendered, 16384 exact)."
     ),
@@ -95,26 +97,62 @@ def record_command(
     camera: str = typer.Option("d415-640x480", "--camera", help="Camera preset."),
     target: str = typer.Option("pin", "--target", help="Shipped target name or a JSON file."),
     profile: str = typer.Option("realistic", "--profile", help="Render profile of the sim."),
-    noise_deg: float = typer.Option(0.0, "--joint-noise-deg", help="Joint reading noise."),
+    noise_deg: float = typer.Option(0.0, "--joint-noise-deg", help="Joint reading noise (sim)."),
     max_steps: int = typer.Option(300, "--max-steps", help="Frames per motion at most."),
+    robot: str = typer.Option("sim", "--robot", help="sim, or udp://HOST:PORT (controller)."),
+    frames: str = typer.Option(
+        "sim", "--frames", help="With a UDP robot: sim, realsense, opencv:N or frames:PATH."
+    ),
+    speed: float = typer.Option(1.0, "--speed", help="UDP: clock K times real time (as server)."),
+    rate: float = typer.Option(30.0, "--rate", help="UDP: frames and commands per second."),
+    framed: bool = typer.Option(False, "--framed", help="UDP: framed datagrams (seq, CRC32)."),
+    state: str = typer.Option("q,qd", "--state", help="UDP: state layout q, q,qd or t,q,qd."),
+    connect_timeout: float = typer.Option(2.0, "--connect-timeout", help="UDP: wait (s)."),
+    state_timeout: float = typer.Option(
+        0.5, "--state-timeout", help="UDP: longest wait for an answer (loop s)."
+    ),
 ) -> None:
-    """Drive the (simulated) robot between random poses and record valid frames (3.4)."""
+    """Drive a robot between random poses and record valid frames (3.4).
+
+    --robot sim (default) is the simulated arm with the renderer; --robot udp://HOST:PORT
+    drives the controller over the UDP interface of 3.3 (the lab's Simulink model or
+    `momentvs robot-server`) with joint-rate commands, frames from --frames.
+    """
     import math
 
     from .learn.dataset import save_dataset
-    from .learn.record import record, simulated_recorder
+    from .learn.record import record, simulated_recorder, udp_recorder
 
+    bot = None
     try:
         _check_out(out)
-        robot, pipe, sampler = simulated_recorder(target, camera, profile, seed,
-                                                  math.radians(noise_deg))  # fmt: skip
+        spec = robot.strip()
+        if spec == "sim":
+            bot, pipe, sampler = simulated_recorder(target, camera, profile, seed,
+                                                    math.radians(noise_deg))  # fmt: skip
+        elif spec.startswith("udp://"):
+            if noise_deg:
+                raise InputError("--joint-noise-deg is for --robot sim (a controller's "
+                                 "readings carry their own noise)")  # fmt: skip
+            bot, pipe, sampler = udp_recorder(
+                spec, target, camera, frames, profile, seed, speed=speed, framed=framed,
+                state=state, rate_hz=rate, connect_timeout_s=connect_timeout,
+                state_timeout_s=state_timeout,
+            )  # fmt: skip
+        else:
+            raise InputError(f"unknown --robot {robot!r}; known: sim, udp://HOST:PORT")
         with _progress(max(goals, 0), "recording") as advance:
-            ds, s = record(robot, pipe, sampler, goals, seed=seed, max_steps=max_steps,
+            ds, s = record(bot, pipe, sampler, goals, seed=seed, max_steps=max_steps,
                            progress=advance)  # fmt: skip
-        ds.meta.update(profile=profile, camera=camera)
+        ds.meta.update(profile=profile if frames == "sim" or spec == "sim" else "none",
+                       camera=camera)  # fmt: skip
         save_dataset(ds, out)
     except InputError as exc:
         _fail(exc)
+    finally:
+        close = getattr(bot, "close", None)
+        if close is not None:
+            close()
     skipped = ", ".join(f"{k} {v}" for k, v in s.skipped.items())
     typer.echo(f"wrote {out}: {s.kept} samples from {s.frames} frames of {s.goals} motions "
                f"({s.unreachable} unreachable goals redrawn; skipped: {skipped})")  # fmt: skip

@@ -7,7 +7,8 @@ at the last joint state received; ``cartesian`` sends the camera screw itself an
 camera pose ``T* exp(v dt)`` to reach after the period (``T*`` the previous commanded pose,
 or the measured one when they are 2 cm apart). :meth:`UDPRobot.stop` sends zero
 velocity (a few times, against loss); :meth:`UDPRobot.move_to` brings the arm to a joint
-configuration first (a saturated joint-space P move).
+configuration first (a saturated joint-space P move), of which :meth:`UDPRobot.joint_step` is
+one non-blocking step (the data-set recorder moves the arm between poses with it).
 
 A command that would drive a joint past a limit (within ``limit_margin``) is not sent: zero is
 sent instead and the state reports :attr:`StopReason.JOINT_LIMIT`; a controller silent for
@@ -109,6 +110,26 @@ class UDPRobot:
             return False
         self._take(msg[0].values)
         return True
+
+    def wait_state(self, timeout_s: float, since: int | None = None) -> bool:
+        """Wait up to ``timeout_s`` of loop time until more than ``since`` states (default: the
+        count now) have been taken in; whether that happened (waiting ones are taken in)."""
+        n0 = self.states if since is None else since
+        self.poll()
+        if self.states > n0:
+            return True
+        t_end = self.clock() + timeout_s
+        speed = getattr(self.clock, "speed", 1.0)
+        while True:
+            left = t_end - self.clock()
+            if left <= 0:
+                return False
+            msg = self.link.recv(min(left / speed, 0.05))
+            if msg is not None:
+                self._take(msg[0].values)
+                self.poll()
+                if self.states > n0:
+                    return True
 
     def _take(self, values) -> None:
         t, q, qd = self.layout.unpack(values)
@@ -253,6 +274,35 @@ class UDPRobot:
         self.poll()
         return self.state() if self.q is not None else None
 
+    def joint_step(self, q_target, *, gain: float = 2.0, qd_max=None) -> RobotState:
+        """Send one joint-space P command towards ``q_target`` [rad] (joint mode); the state.
+
+        ``qd = gain (q* - q)`` scaled (direction kept) into ``qd_max`` [rad/s] (default the
+        model's drive limits) and held by the controller until the next command; a command
+        that would drive a joint past its limit is refused as in :meth:`step`. Non-blocking:
+        the caller paces the calls (the recorder, :mod:`momentvs.learn.record`, once a frame).
+        """
+        from ..robot import scale_to_limits
+
+        if self.command != "joint":
+            raise InputError("joint moves need joint commands (--command joint)")
+        if self.q is None:
+            raise InputError("no joint state yet: call connect() first")
+        q_target = np.asarray(q_target, dtype=float)
+        if q_target.shape != (self.model.n,) or not np.all(np.isfinite(q_target)):
+            raise InputError(f"joint target must be {self.model.n} finite angles, got {q_target!r}")
+        lim = self.model.qd_max if qd_max is None else np.asarray(qd_max, dtype=float)
+        cmd = scale_to_limits(gain * (q_target - self.q), np.minimum(lim, self.model.qd_max))
+        bad = (q_target < self.model.qlim[:, 0]) | (q_target > self.model.qlim[:, 1])
+        if np.any(bad):
+            j = int(np.argmax(bad))
+            return self._refuse(StopReason.JOINT_LIMIT,
+                                f"joint {j + 1} target {math.degrees(q_target[j]):.2f} deg is "
+                                f"past its limit")  # fmt: skip
+        self.last_command = cmd
+        self._send(cmd, Kind.JOINT_VELOCITY)
+        return self.state()
+
     def move_to(
         self,
         q_target,
@@ -268,8 +318,6 @@ class UDPRobot:
         ``qd = clip(gain (q* - q))`` scaled to ``qd_max_deg``; stops at ``tol_deg`` or raises
         InputError after ``timeout_s`` (zero velocity sent).
         """
-        from ..robot import scale_to_limits
-
         if self.command != "joint":
             raise InputError("move_to needs joint commands (--command joint)")
         q_target = np.asarray(q_target, dtype=float)
@@ -285,7 +333,9 @@ class UDPRobot:
             if self.clock() - t0 > timeout_s:
                 self.stop()
                 raise InputError(f"could not reach the start joints within {timeout_s:g} s")
-            self._send(scale_to_limits(gain * err, qd_max), Kind.JOINT_VELOCITY)
+            st = self.joint_step(q_target, gain=gain, qd_max=qd_max)
+            if st.fault is not None:
+                raise InputError(f"cannot move to the start joints: {st.detail}")
             tick += period
             if hasattr(self.clock, "sleep_until"):
                 self.clock.sleep_until(tick)

@@ -45,8 +45,10 @@ import json
 import multiprocessing as mp
 import os
 import shutil
+import threading
 import zipfile
 from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -399,11 +401,17 @@ def exact_samples(sampler: PoseSampler, T_world_cam: np.ndarray) -> dict[str, np
 
 
 _WORKER_CACHE: dict = {}
+_WORKER_LOCK = threading.Lock()  # the exact path's worker threads share the cache
 
 
 def _tools(cfg: GenerateConfig):
     """Sampler, renderer and pipeline of a configuration, built once per process."""
     key = (cfg.camera, cfg.target, cfg.profile, cfg.mode, cfg.seed)
+    with _WORKER_LOCK:
+        return _tools_locked(cfg, key)
+
+
+def _tools_locked(cfg: GenerateConfig, key):
     tools = _WORKER_CACHE.get(key)
     if tools is None:
         target = load_target(cfg.target)
@@ -421,12 +429,26 @@ def _tools(cfg: GenerateConfig):
     return tools
 
 
-def compute_chunk(cfg: GenerateConfig, k: int) -> dict[str, np.ndarray]:
-    """The per-sample arrays of chunk ``k`` (deterministic in ``cfg.seed`` and ``k``)."""
+def compute_chunk(cfg: GenerateConfig, k: int, *, reference: bool = False,
+                  threads: int | None = None) -> dict[str, np.ndarray]:  # fmt: skip
+    """The per-sample arrays of chunk ``k`` (deterministic in ``cfg.seed`` and ``k``).
+
+    The exact path runs the compiled kernel (:mod:`.exact_kernel`, ``threads`` of this process,
+    default all its CPUs); ``reference=True`` runs the numpy reference
+    (:meth:`PoseSampler.sample` and :func:`exact_samples`), equal to rounding.
+    """
     sampler, renderer, pipe = _tools(cfg)
     ss_pose, ss_render = np.random.SeedSequence(cfg.seed, spawn_key=(k,)).spawn(2)
     n = cfg.chunk_len(k)
-    T, _ = sampler.sample(n, np.random.default_rng(ss_pose))
+    rng = np.random.default_rng(ss_pose)
+    if cfg.mode == "exact" and not reference:
+        from .exact_kernel import sample_exact
+
+        T, out, _ = sample_exact(sampler, n, rng, MIN_AREA_PX, threads=threads)
+        out["camera_pose"] = T
+        out["valid"] = out["reason"] == 0
+        return out
+    T, _ = sampler.sample(n, rng)
     if cfg.mode == "exact":
         out = exact_samples(sampler, T)
     else:
@@ -495,8 +517,8 @@ def _part_ok(p: Path, cfg: GenerateConfig, k: int) -> bool:
 
 
 def _run_chunk(args) -> tuple[int, dict[str, int]]:
-    cfg, k, parts = args
-    out = compute_chunk(cfg, k)
+    cfg, k, parts = args[:3]
+    out = compute_chunk(cfg, k, threads=args[3] if len(args) > 3 else None)
     p = _part_path(Path(parts), k)
     tmp = p.with_name(p.name + ".tmp.npz")
     np.savez(tmp, **out)
@@ -554,7 +576,7 @@ def generate(
     mode : "render" or "exact"
         Render each frame and run the image pipeline, or take the outline's exact moments.
     workers : int
-        Processes; the result does not depend on it.
+        Processes (render) or threads (exact, compiled kernel); the result does not depend on it.
     chunk_size : int, optional
         Samples per chunk (default 2048 rendered, 16384 exact); part of the result's identity.
     resume : bool
@@ -604,9 +626,21 @@ def generate(
             todo.append(k)
     done = 0
     jobs = [(cfg, k, str(parts)) for k in todo]
-    pool = _mp_context().Pool(workers, _init_worker) if workers > 1 and len(jobs) > 1 else None
+    pool = threads = None
+    if cfg.mode == "exact":
+        # compiled, GIL-free kernel: one thread per worker, each computing and writing chunks
+        jobs = [job + (1,) for job in jobs]
+        if workers > 1 and len(jobs) > 1:
+            threads = ThreadPoolExecutor(workers, thread_name_prefix="dataset")
+    elif workers > 1 and len(jobs) > 1:
+        pool = _mp_context().Pool(workers, _init_worker)
     try:
-        it = pool.imap_unordered(_run_chunk, jobs) if pool else map(_run_chunk, jobs)
+        if pool:
+            it = pool.imap_unordered(_run_chunk, jobs)
+        elif threads:
+            it = (f.result() for f in as_completed([threads.submit(_run_chunk, j) for j in jobs]))
+        else:
+            it = map(_run_chunk, jobs)
         for k, c in it:
             for r, v in c.items():
                 counts[r] += v
@@ -619,6 +653,8 @@ def generate(
         if pool:
             pool.terminate()
             pool.join()
+        if threads:  # running chunks finish (their files are whole), queued ones are dropped
+            threads.shutdown(wait=True, cancel_futures=True)
     _merge(out, parts, cfg, tgt)
     shutil.rmtree(parts)
     return GenerateSummary(out, cfg.n, counts, done, reused)

@@ -18,8 +18,13 @@ Robot interface (what the hardware adapter has to provide)
 ``state() -> RobotSample``
     The latest sample without advancing (``frame`` may be None).
 
-A UDP robot plugs in by implementing these three methods (frames from its camera, the pose
-from its joint readings and forward kinematics); nothing else in this module knows about it.
+:class:`UDPRecordingRobot` implements them over the hardware interface of thesis 3.3: the
+UDP adapter (:class:`~momentvs.io.udp_robot.UDPRobot`, joint-rate commands to the Simulink
+controller or to ``momentvs robot-server``) moves the arm, a camera
+(:func:`~momentvs.io.cameras.open_camera`: the D415, OpenCV, or ``sim``, the renderer at the
+pose the controller reports) gives the frames, and the recorded pose is the forward kinematics
+of the joint state the frame was taken at. :func:`udp_recorder` builds it for
+``momentvs dataset record --robot udp://HOST:PORT``.
 """
 
 from __future__ import annotations
@@ -46,8 +51,10 @@ __all__ = [
     "RecordingRobot",
     "RobotSample",
     "SimRecordingRobot",
+    "UDPRecordingRobot",
     "record",
     "simulated_recorder",
+    "udp_recorder",
 ]
 
 
@@ -130,6 +137,114 @@ class SimRecordingRobot:
         return self._last
 
 
+class _Snapshot:
+    """A robot view whose ``state()`` is a fixed joint state: the sim camera renders exactly
+    the pose that is recorded with its frame."""
+
+    def __init__(self):
+        self.st = None
+
+    def state(self):
+        return self.st
+
+
+class UDPRecordingRobot:
+    """The recorder's robot over UDP (module docstring): joint-space moves to IK goals.
+
+    Parameters
+    ----------
+    udp : UDPRobot
+        Connected (or connectable) adapter in ``joint`` command mode; its clock paces frames.
+    camera : str or callable
+        A frame source spec for :func:`~momentvs.io.cameras.open_camera` (``sim`` renders at
+        the reported pose) or a source built on the robot view (a callable of it).
+    rate_hz : float
+        Frames (and commands) per second on the adapter's clock.
+    gain : float
+        Joint-space P gain [1/s]: ``qd = gain (q_goal - q)`` scaled into ``qd_max_deg``.
+    tol_rad : float
+        Arrived when every joint is within ``tol_rad`` of the goal and has stopped.
+    camera_kw : dict
+        Passed to :func:`~momentvs.io.cameras.open_camera` (intrinsics, target, profile, seed).
+    """
+
+    def __init__(self, udp, camera="sim", *, rate_hz: float = 30.0, gain: float = 3.0,
+                 qd_max_deg: float = 30.0, tol_rad: float = 1e-3, connect_timeout_s: float = 2.0,
+                 camera_kw: dict | None = None):  # fmt: skip
+        if udp.command != "joint":
+            raise InputError("recording over UDP needs joint commands (--command joint)")
+        if not (rate_hz > 0 and np.isfinite(rate_hz)):
+            raise InputError(f"rate must be a positive number, got {rate_hz}")
+        self.udp = udp
+        self.model = udp.model
+        self.period = 1.0 / float(rate_hz)
+        self.gain, self.tol = float(gain), float(tol_rad)
+        self.qd_max = np.full(self.model.n, np.radians(qd_max_deg))
+        self.connect_timeout_s = float(connect_timeout_s)
+        self._view = _Snapshot()
+        st = udp.state() if udp.q is not None else udp.connect(connect_timeout_s)
+        self._view.st = st
+        self.q_goal = st.q.copy()
+        if callable(camera):
+            self.camera = camera(self._view)
+        else:
+            from ..io.cameras import open_camera
+
+            self.camera = open_camera(camera, robot=self._view, clock=udp.clock,
+                                      **(camera_kw or {}))  # fmt: skip
+        self.intrinsics = getattr(self.camera, "intrinsics", None)
+        self.camera()  # the first frame may load compiled kernels: not during a motion
+        self._tick = udp.clock()
+        self._last = RobotSample(st.t, st.T_world_cam, None, False)
+
+    def move_to(self, T_world_cam) -> None:
+        """Aim at the joints of ``T_world_cam`` (IK nearest the current joints); at once."""
+        q_now = self.udp.state().q
+        res = solve_ik(self.model, T_world_cam, q_now)
+        if not res.reachable:
+            from ..robot.ik import UnreachableError
+
+            raise UnreachableError(T_world_cam, res.error_m, res.error_rad, self.model.name)
+        self.q_goal = res.q
+
+    def step(self) -> RobotSample:
+        """Wait for the next frame time, send the joint command, take the frame (3.4)."""
+        self._tick += self.period
+        clock = self.udp.clock
+        if hasattr(clock, "sleep_until"):
+            clock.sleep_until(self._tick)
+        n0 = self.udp.states
+        st = self.udp.joint_step(self.q_goal, gain=self.gain, qd_max=self.qd_max)
+        if st.fault is not None:
+            raise InputError(f"the robot refused the motion: {st.detail}")
+        # the controller answers each command (or streams): record the state that follows it
+        if not self.udp.wait_state(self.udp.state_timeout_s, since=n0):
+            self.udp.stop()
+            raise InputError(f"no joint state from the controller within "
+                             f"{self.udp.state_timeout_s:g} s of a command")  # fmt: skip
+        st = self.udp.state()
+        self._view.st = st
+        frame = self.camera()
+        moving = bool(np.max(np.abs(self.q_goal - st.q)) > self.tol
+                      or np.max(np.abs(st.qd)) > self.tol)  # fmt: skip
+        img = None if frame is None else frame.image
+        self._last = RobotSample(st.t, st.T_world_cam, img, moving)
+        return self._last
+
+    def state(self) -> RobotSample:
+        return self._last
+
+    def close(self) -> None:
+        """Zero velocity, then close the camera and the link."""
+        try:
+            self.udp.stop()
+        finally:
+            close = getattr(self.camera, "close", None)
+            if close is not None:
+                close()
+            self.udp.close()
+
+
 @dataclass
 class RecordSummary:
     """Counts of a recording: goals tried, reached, unreachable, frames kept and skipped."""
@@ -167,6 +282,7 @@ def record(
     rng = np.random.default_rng(seed)
     poses, ms, mus, areas, segs = [], [], [], [], []
     skipped = {v.value: 0 for v in Verdict if v is not Verdict.OK}
+    skipped["no_frame"] = 0
     unreachable, frames, reached = 0, 0, 0
     while reached < n_goals:
         goal, _ = sampler.sample(1, rng)
@@ -180,6 +296,11 @@ def record(
         for _ in range(max_steps):
             s = robot.step()
             frames += 1
+            if s.frame is None:  # a camera with no new frame this time
+                skipped["no_frame"] += 1
+                if not s.moving:
+                    break
+                continue
             res = pipeline.process(s.frame)
             if res.valid:
                 poses.append(s.T_world_cam)
@@ -234,4 +355,36 @@ def simulated_recorder(target="pin", camera="d415-640x480", profile="realistic",
     robot = SimRecordingRobot(renderer, noise_std=noise_std, seed=seed,
                               target_pose=sampler.target_pose)  # fmt: skip
     pipe = ImagePipeline(PipelineConfig.for_target(sampler.target), sampler.intrinsics)
+    return robot, pipe, sampler
+
+
+def udp_recorder(remote, target="pin", camera="d415-640x480", frames="sim",
+                 profile="clean", seed=0, *, speed: float = 1.0, framed: bool = False,
+                 state: str = "q,qd", local="127.0.0.1:0", rate_hz: float = 30.0,
+                 connect_timeout_s: float = 2.0, state_timeout_s: float = 0.5,
+                 ) -> tuple[UDPRecordingRobot, ImagePipeline, PoseSampler]:  # fmt: skip
+    """The UDP robot, pipeline (tracking) and sampler of ``dataset record --robot udp://..``.
+
+    ``frames`` is the camera spec (``sim``: the renderer with ``profile`` at the pose the
+    controller reports); ``speed`` runs the adapter's clock that many times real time (it must
+    match the controller's, e.g. ``robot-server --speed``); ``state_timeout_s`` (loop time)
+    is the longest wait for the controller's answer to a command before the recording stops.
+    """
+    from ..io.udp import SimClock
+    from ..io.udp_robot import UDPRobot
+
+    sampler = PoseSampler(target, camera)
+    udp = UDPRobot(remote, local=local, command="joint", framed=framed, state=state,
+                   clock=SimClock(speed), state_timeout_s=state_timeout_s)  # fmt: skip
+    try:
+        robot = UDPRecordingRobot(
+            udp, frames, rate_hz=rate_hz, connect_timeout_s=connect_timeout_s,
+            camera_kw={"intrinsics": sampler.intrinsics, "target": sampler.target,
+                       "profile": profile, "seed": seed},
+        )  # fmt: skip
+    except BaseException:
+        udp.close()
+        raise
+    K = robot.intrinsics or sampler.intrinsics
+    pipe = ImagePipeline(PipelineConfig.for_target(sampler.target), K)
     return robot, pipe, sampler
