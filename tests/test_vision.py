@@ -288,3 +288,52 @@ def test_tracking_equals_full_frame_realistic_and_moving():
         assert np.array_equal(a.mask, b.mask)
         n += a.tracked
     assert n >= 30
+
+
+def test_coverage_moments_are_sub_pixel_accurate_on_clean_frames():
+    r = Renderer("pin", K)
+    binary = ImagePipeline(PipelineConfig.for_target("pin"), K)
+    cover = ImagePipeline(PipelineConfig.for_target("pin", moments="coverage"), K)
+    rng = np.random.default_rng(8)
+    err_b, err_c = [], []
+    for _ in range(10):
+        pose = (307.5 + rng.uniform(-30, 30), rng.uniform(-30, 30), rng.uniform(250, 400),
+                180 + rng.uniform(-8, 8), rng.uniform(-8, 8), rng.uniform(-180, 180))  # fmt: skip
+        T = camera_from_target(pose_from_thesis(*pose))
+        frame = r.render(T)
+        ex = exact_moments(T, "pin").moments
+        for pipe, errs in ((binary, err_b), (cover, err_c)):
+            m = pipe.process(frame, full_frame=True).moments
+            errs.append([float(m.m00 / ex.m00) - 1, float(m.xg - ex.xg) * K.fx,
+                         float(m.yg - ex.yg) * K.fy,
+                         float(m.mu[2, 0] / ex.mu[2, 0]) - 1])  # fmt: skip
+    err_b, err_c = np.abs(err_b), np.abs(err_c)
+    # measured: centroid max 0.0004 px (binary 0.09 px), m00 within 1e-5
+    assert err_c[:, 1:3].max() < 0.005 and err_c[:, 0].max() < 1e-4
+    assert err_c[:, 1:3].max() < 0.1 * err_b[:, 1:3].max()
+    assert np.median(err_c[:, 3]) < 0.2 * np.median(err_b[:, 3])
+
+
+def test_coverage_moments_track_like_full_frames_and_fall_back_without_contrast():
+    r = Renderer("pin", K, "realistic", seed=4)
+    cfg = dict(moments="coverage")
+    tracked = ImagePipeline(PipelineConfig.for_target("pin", tracking=True, **cfg), K)
+    full = ImagePipeline(PipelineConfig.for_target("pin", tracking=False, **cfg), K)
+    for pose in _trajectory(12):
+        frame = r.render(camera_pose=pose_from_thesis(*pose))
+        a, b = tracked.process(frame), full.process(frame)
+        assert a.reason is b.reason
+        if a.valid:
+            assert np.allclose(a.moments.m, b.moments.m, rtol=1e-9, atol=1e-18)
+    # blurred edges: the coverage moments differ from the mask's, unless target and plate
+    # colours are too close (< 10 levels apart) to read a share from: then the mask is used
+    rng_cfg = dict(lower=(198, 20, 20), upper=(255, 34, 36))
+    for plate, same in (((235, 235, 230), False), ((195, 35, 38), True)):
+        frame = cv2.GaussianBlur(_frame((200, 150, 300, 250), background=plate), (5, 5), 1.0)
+        frame[155:245, 205:295] = RED  # keep the interior in range
+        ra = ImagePipeline(PipelineConfig(**rng_cfg, **cfg), K).process(frame)
+        rb = ImagePipeline(PipelineConfig(**rng_cfg), K).process(frame)
+        assert ra.valid and rb.valid
+        assert np.allclose(ra.moments.m, rb.moments.m, rtol=1e-12) is same, plate
+    with pytest.raises(InputError, match="moments must be"):
+        PipelineConfig(moments="soft")

@@ -69,6 +69,7 @@ def _gains(text: str | None) -> dict:
 
 _GAINS_HELP = "one gain or one per feature (1/s), or 'tuned' (momentvs tune gains, shipped)"
 _PLANE_HELP = "plane of L: desired, dnn (estimated from the moments) or true (simulator)"
+_MOMENTS_HELP = "image moments: binary (thesis mask) or coverage (sub-pixel, anti-aliased edges)"
 
 
 def _base_config(**kw):
@@ -130,6 +131,7 @@ def sim_command(
         None, "--interaction", help="current, desired or mean L (default: the set's)"
     ),
     plane: str = typer.Option(None, "--plane", help=_PLANE_HELP),
+    moments: str = typer.Option("binary", "--moments", help=_MOMENTS_HELP),
     function_models: str = typer.Option(
         None, "--function-models", help="method function: DIR_X,DIR_Y of `train function`"
     ),
@@ -160,7 +162,7 @@ def sim_command(
             duration_s=duration, rate_hz=rate, camera=camera, target=target, profile=profile,
             robot=robot, frames="exact" if exact else frames,
             gains=gains, seed=seed, label=label, interaction=interaction, plane=plane,
-            function_models=_model_dirs(function_models),
+            moments=moments, function_models=_model_dirs(function_models),
         )  # fmt: skip
         res = run_sim(cfg)
         files = write_run_outputs(res, out) if out is not None else []
@@ -237,6 +239,7 @@ def compare_command(
         None, "--interaction", help="current, desired or mean L (default: each set's)"
     ),
     plane: str = typer.Option(None, "--plane", help=_PLANE_HELP + " (default: each set's)"),
+    moments: str = typer.Option("binary", "--moments", help=_MOMENTS_HELP),
     gains: str = typer.Option(
         "default", "--gains", help="default (each set's) or tuned (momentvs tune gains, shipped)"
     ),
@@ -264,7 +267,7 @@ def compare_command(
         base = _base_config(
             method=ms[0], duration_s=duration, rate_hz=rate, camera=camera, target=target,
             profile=profile, robot=robot, frames="exact" if exact else frames,
-            interaction=interaction, plane=plane, tuned=gains == "tuned",
+            interaction=interaction, plane=plane, tuned=gains == "tuned", moments=moments,
         )  # fmt: skip
         from .control.experiments import POSES_MM_DEG
         from .control.feature_sets import FEATURE_SETS
@@ -425,6 +428,7 @@ class LiveOptions:
     tuned: bool = False  # gains, interaction, plane from the shipped tuned-gains file
     interaction: str | None = None
     plane: str | None = None  # desired or dnn (None: the set's default)
+    moments: str = "binary"  # the pipeline's step 6: binary or coverage
     max_linear: float = 0.1
     max_angular: float = 0.5
     command: str = "joint"
@@ -743,7 +747,7 @@ def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
                     target=opts.target, profile=opts.profile, frames="render",
                     gains=opts.gains, seed=opts.seed, max_linear=opts.max_linear,
                     max_angular=opts.max_angular, interaction=opts.interaction,
-                    plane=opts.plane, tuned=opts.tuned)  # fmt: skip
+                    plane=opts.plane, tuned=opts.tuned, moments=opts.moments)  # fmt: skip
     cfg.check()
     if cfg.tuned:
         cfg = with_tuned(cfg)
@@ -796,7 +800,8 @@ def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
                        link=link)  # fmt: skip
         loop = ServoLoop(
             pacer, fs, ref, _TimedLaw(law, timing), _TimedRobot(robot, timing),
-            ImagePipeline(PipelineConfig.for_target(target), K), rate_hz=opts.rate_hz,
+            ImagePipeline(PipelineConfig.for_target(target, moments=cfg.moments), K),
+            rate_hz=opts.rate_hz,
             stall_timeout_s=opts.stall_timeout_s, max_invalid_frames=opts.max_invalid_frames,
             T_desired=Td, object_points=target.outline_points(),
             stop_on_converged=None if opts.stop_converged_s is None
@@ -882,6 +887,7 @@ def live_command(
     gains: str = typer.Option(None, "--gains", help=_GAINS_HELP),
     interaction: str = typer.Option(None, "--interaction", help="current, desired or mean L"),
     plane: str = typer.Option(None, "--plane", help="plane of L: desired or dnn (estimated)"),
+    moments: str = typer.Option("binary", "--moments", help=_MOMENTS_HELP),
     command: str = typer.Option("joint", "--command", help="UDP: joint, cartesian or pose"),
     framed: bool = typer.Option(False, "--framed", help="UDP: framed datagrams (seq, CRC32)"),
     state: str = typer.Option("q,qd", "--state", help="UDP state layout: q, q,qd or t,q,qd"),
@@ -927,7 +933,7 @@ def live_command(
             camera=camera, robot=robot, method=method, initial=init,
             desired=_numbers(desired, "--desired", (6,)), duration_s=duration, rate_hz=rate,
             speed=speed, dry_run=dry_run, intrinsics=intrinsics, target=target, profile=profile,
-            **_gains(gains), plane=plane,
+            **_gains(gains), plane=plane, moments=moments,
             interaction=interaction, command=command, framed=framed, state=state, local=local,
             stall_timeout_s=stall_timeout, max_invalid_frames=max_invalid,
             state_timeout_s=state_timeout, connect_timeout_s=connect_timeout,

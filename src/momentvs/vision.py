@@ -10,6 +10,14 @@ Steps (thesis 3.1.5, Fig. 3.2), all in OpenCV:
    with ``pixel="area"``: each pixel is the square it covers), about the image centre - the
    principal point - rather than the image corner (the thesis' Taylor shift of step 6).
 
+Beyond the thesis, ``PipelineConfig(moments="coverage")`` keeps steps 1-5 for detection and
+validity but takes the moments of a coverage image: pixels well inside the mask count 1,
+pixels more than 2 px outside 0, and each pixel of the 2 px band either side of the mask's edge
+counts its share of the target, read from its colour between the target's and the plate's
+(both measured in the frame: the mean colour inside the eroded mask and on a ring 3 px out).
+On anti-aliased frames that is 1-2 orders of magnitude closer to the exact region moments than
+the binary mask (:func:`~momentvs.moments.coverage_moments`).
+
 A frame is valid (thesis 3.4) when exactly one contour is larger than ``min_area_px`` (500) and
 its bounding box is at least ``border_margin_px`` (10) from every image border; otherwise the
 result carries a :class:`Verdict` saying why and no moments - :meth:`ImagePipeline.process`
@@ -33,10 +41,13 @@ import numpy as np
 
 from .camera import Intrinsics, camera_preset
 from .errors import InputError
-from .moments import Moments, mask_moments
+from .moments import Moments, coverage_moments, mask_moments
 
 __all__ = ["ImagePipeline", "PipelineConfig", "Verdict", "VisionResult"]
 
+MOMENT_MODES = ("binary", "coverage")
+_BAND = np.ones((5, 5), np.uint8)  # the coverage band: 2 px either side of the mask's edge
+_RING = np.ones((7, 7), np.uint8)  # the plate colour is read 3 px outside the mask
 _PAD = 2  # pixels around the in-range pixels that keep erosion + dilation (3x3) exact
 
 
@@ -72,6 +83,8 @@ class PipelineConfig:
         Highest moment order.
     pixel : "area" or "point"
         Pixel model of :func:`~momentvs.moments.mask_moments`.
+    moments : "binary" or "coverage"
+        Step 6 on the binary mask (thesis) or on the coverage image of the module docstring.
     tracking : bool
         Process a region of interest around the last detection.
     roi_margin_px : int
@@ -94,6 +107,7 @@ class PipelineConfig:
     border_margin_px: int = 10
     order: int = 5
     pixel: str = "area"
+    moments: str = "binary"
     tracking: bool = True
     roi_margin_px: int = 8
     roi_margin_frac: float = 0.05
@@ -113,6 +127,8 @@ class PipelineConfig:
             raise InputError(f"gray_threshold must be in 0..254, got {self.gray_threshold}")
         if self.pixel not in ("area", "point"):
             raise InputError(f"pixel must be 'area' or 'point', got {self.pixel!r}")
+        if self.moments not in MOMENT_MODES:
+            raise InputError(f"moments must be 'binary' or 'coverage', got {self.moments!r}")
         if self.min_area_px < 0 or self.border_margin_px < 0 or self.roi_edge_px < 0:
             raise InputError("min_area_px, border_margin_px and roi_edge_px must be >= 0")
 
@@ -364,7 +380,11 @@ class ImagePipeline:
             cv2.drawContours(only, contours, largest, 255, cv2.FILLED)
             binary = cv2.bitwise_and(binary, only)
         centre = (u0 + bu + 0.5 * (bw - 1), v0 + bv + 0.5 * (bh - 1))
-        moments = self._moments(binary, ou, ov, centre)  # step 6
+        moments = None
+        if cfg.moments == "coverage":
+            moments = self._coverage_moments(rgb, binary, ou, ov)
+        if moments is None:
+            moments = self._moments(binary, ou, ov, centre)  # step 6
         return VisionResult(
             verdict, moments, bbox, float(area), n, roi, tracked, (h, w), binary, (ou, ov)
         )
@@ -389,6 +409,38 @@ class ImagePipeline:
             cfg.pixel == "point", out,
         )  # fmt: skip
         return Moments(out[0], out[1], cfg.order, False)
+
+    def _coverage_moments(self, rgb, binary: np.ndarray, ou: int, ov: int) -> Moments | None:
+        """Moments of the coverage image around ``binary`` (module docstring); None when the
+        target and plate colours cannot be told apart (then the binary mask is used)."""
+        K, cfg = self.intrinsics, self.config
+        h, w = rgb.shape[:2]
+        hb, wb = binary.shape
+        r = 3  # the ring's distance: the block grows by r where the frame allows
+        x0, y0 = max(ou - r, 0), max(ov - r, 0)
+        x1, y1 = min(ou + wb + r, w), min(ov + hb + r, h)
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        mask[ov - y0 : ov - y0 + hb, ou - x0 : ou - x0 + wb] = binary
+        colour = rgb[y0:y1, x0:x1]
+        inner = cv2.erode(mask, _BAND)
+        outer = cv2.dilate(mask, _BAND)
+        ring = cv2.subtract(cv2.dilate(mask, _RING), outer)
+        if not (cv2.countNonZero(inner) and cv2.countNonZero(ring)):
+            return None
+        t = np.array(cv2.mean(colour, mask=inner)[:3])
+        p = np.array(cv2.mean(colour, mask=ring)[:3])
+        d = t - p
+        dd = float(d @ d)
+        if dd < 100.0:  # under 10 levels of contrast: a colour share means nothing
+            return None
+        # share = (c - p).d / |d|^2, clipped to [0, 1]; 1 inside the band, 0 outside it
+        m = np.append(d / dd, -float(p @ d) / dd)[None].astype(np.float32)
+        share = cv2.transform(colour.astype(np.float32), m)
+        np.clip(share, 0.0, 1.0, out=share)
+        weights = cv2.multiply(share, outer, scale=1.0 / 255.0, dtype=cv2.CV_32F)
+        weights = cv2.max(weights, cv2.multiply(inner, 1.0 / 255.0, dtype=cv2.CV_32F))
+        local = Intrinsics(K.fx, K.fy, K.cx - x0, K.cy - y0)
+        return coverage_moments(weights, local, order=cfg.order, pixel=cfg.pixel)
 
     def stages(self, rgb) -> dict[str, np.ndarray]:
         """The intermediate images of thesis Fig. 3.2 on the full frame (for inspection).

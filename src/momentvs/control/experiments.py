@@ -28,6 +28,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..geometry import pose_from_thesis, pose_to_thesis
+from ..vision import MOMENT_MODES
 from .feature_sets import (
     FEATURE_SETS,
     DNNFeatureSet,
@@ -197,6 +198,7 @@ class SimConfig:
     interaction: str | None = None  # None: the set's default ("current", "desired", "mean")
     plane: str | None = None  # None: the set's default; "desired", "dnn" or "true" (PLANES)
     tuned: bool = False  # take gains, interaction, plane left None from TUNED_PATH's entry
+    moments: str = "binary"  # rendered frames: the pipeline's step 6, "binary" or "coverage"
     dnn_model: str | None = None  # method "dnn": a model folder (None: the shipped model)
     function_models: tuple[str, str] | None = None  # method "function": rx, ry model folders
 
@@ -212,6 +214,8 @@ class SimConfig:
             v = getattr(self, name)
             if len(v) != 6 or not all(math.isfinite(x) for x in v):
                 raise InputError(f"{name} must be six finite numbers (mm, deg)")
+        if self.moments not in MOMENT_MODES:
+            raise InputError(f"moments must be binary or coverage, got {self.moments!r}")
         if self.plane is not None and self.plane not in PLANES:
             raise InputError(f"unknown plane {self.plane!r}; known: {', '.join(PLANES)}")
         if not (self.duration_s > 0 and math.isfinite(self.duration_s)):
@@ -262,7 +266,7 @@ def _reference(fs, cfg: SimConfig, T_desired, intrinsics, target):
     if cfg.frames == "exact":
         return fs.reference(view.moments, view.plane), None
     renderer = Renderer(target, intrinsics, cfg.profile, seed=cfg.seed + 7919)
-    pipe = ImagePipeline(PipelineConfig.for_target(target), intrinsics)
+    pipe = ImagePipeline(PipelineConfig.for_target(target, moments=cfg.moments), intrinsics)
     frames = DNN_REFERENCE_FRAMES if isinstance(fs, DNNFeatureSet) else 1
     views = []
     for _ in range(frames):
@@ -321,7 +325,7 @@ def build_loop(cfg: SimConfig) -> tuple[ServoLoop, dict]:
     else:
         renderer = Renderer(target, intrinsics, cfg.profile, seed=cfg.seed)
         source = RenderFrameSource(robot, renderer)
-        pipeline = ImagePipeline(PipelineConfig.for_target(target), intrinsics)
+        pipeline = ImagePipeline(PipelineConfig.for_target(target, moments=cfg.moments), intrinsics)
     loop = ServoLoop(
         source, fs, ref, law, robot, pipeline, rate_hz=cfg.rate_hz, T_desired=Td,
         object_points=target.outline_points(),
