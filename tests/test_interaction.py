@@ -13,7 +13,7 @@ from momentvs.interaction import (
 )
 from momentvs.moments import order_mask
 
-from .shapes import image_of, point_velocity, random_scenes, random_screws
+from .shapes import image_of, point_velocity, random_scenes, random_screws, random_star_polygons
 
 H = 1e-6  # central differences: truncation O(H^2), rounding O(eps / H)
 
@@ -133,3 +133,17 @@ def test_batch_and_plane_broadcasting_and_errors():
         interaction_raw(M, np.ones((3, 3)))
     with pytest.raises(InputError, match="NaN"):
         interaction_raw(M, (np.nan, 0, 1))
+
+
+@pytest.mark.parametrize("order", [2, 4, 5])
+def test_compiled_single_view_interaction_equals_numpy(order):
+    from momentvs.interaction import central_interaction_t, raw_interaction_t
+    from momentvs.interaction_kernel import compute
+
+    rng = np.random.default_rng(order)
+    for poly in random_star_polygons(5, 11, seed=order):
+        mo = polygon_moments(0.2 * poly + rng.normal(0, 0.1, 2), order=order)
+        plane = rng.normal(0, 1, 3) + (0, 0, 3)
+        raw, mu = compute(mo.m, mo.mu, plane, order)
+        assert np.allclose(raw, raw_interaction_t(mo, plane), rtol=1e-12, atol=1e-300)
+        assert np.allclose(mu, central_interaction_t(mo, plane), rtol=1e-12, atol=1e-300)

@@ -84,6 +84,20 @@ def _needed_order(name: str) -> int:
     return _ORDER.get(name, 3)
 
 
+_KERNEL: list = []
+
+
+def _interaction_kernel():
+    """:func:`momentvs.interaction_kernel.compute` (numba, imported on first use), or None."""
+    if not _KERNEL:
+        try:
+            from .interaction_kernel import compute
+        except ImportError:  # pragma: no cover - numba is a dependency
+            compute = None
+        _KERNEL.append(compute)
+    return _KERNEL[0]
+
+
 class FeatureContext:
     """Moment jets of one batch, shared by all features; sub-expressions are computed once."""
 
@@ -106,8 +120,14 @@ class FeatureContext:
         self.a_star = float(a_star)
         self.z_star = float(z_star)
         self.alpha_ref = alpha_ref
-        self._L_raw = raw_interaction_t(moments, self.plane, checked=True)  # (6, o, o, ...)
-        self._L_mu = central_interaction_t(moments, self.plane, checked=True)
+        kernel = _interaction_kernel() if moments.batch_shape == () else None
+        if kernel is not None and not moments.discrete:  # one region: compiled, same values
+            m = np.ascontiguousarray(moments.m, dtype=float)
+            mu = np.ascontiguousarray(moments.mu, dtype=float)
+            self._L_raw, self._L_mu = kernel(m, mu, self.plane, moments.order)
+        else:
+            self._L_raw = raw_interaction_t(moments, self.plane, checked=True)  # (6, o, o, ...)
+            self._L_mu = central_interaction_t(moments, self.plane, checked=True)
         self._cache: dict[str, Jet] = {}
 
     def _moment(self, kind: str, i: int, j: int) -> Jet:
@@ -349,6 +369,9 @@ def compute_features(
         raise InputError(
             f"features {', '.join(names)} need moments of order >= {need}, got {moments.order}"
         )
+    if moments.order > need:  # higher orders change nothing here: skip their matrices
+        k = need + 1
+        moments = Moments(moments.m[..., :k, :k], moments.mu[..., :k, :k], need, moments.discrete)
     batch = moments.batch_shape
     size = int(np.prod(batch))
     if len(batch) != 1 or size <= _CHUNK:
