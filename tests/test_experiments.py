@@ -160,6 +160,8 @@ def test_shipped_tuned_gains_cover_the_classical_sets():
 def test_plane_option_is_checked_and_reported():
     with pytest.raises(InputError, match="unknown plane"):
         SimConfig(plane="guess").check()
+    with pytest.raises(InputError, match="moments must be binary or coverage"):
+        SimConfig(moments="soft").check()
     base = dict(method="chaumette", initial=POSES_MM_DEG["C"], duration_s=1, rate_hz=10,
                 robot="free", frames="exact")  # fmt: skip
     assert run_sim(SimConfig(**base)).summary["plane"] == "dnn"  # chaumette's default
@@ -191,3 +193,13 @@ def test_poses_table_5_10():
     assert POSES_MM_DEG["A"] == (314.05, 37.05, 413.32, 166.21, -11.40, -16.25)
     if tables is not None:
         assert set(tables) >= {"A", "B", "C"}
+
+
+def test_coverage_moments_let_tahri_converge_on_clean_frames():
+    """With the binary mask tahri settles ~60 mm / 12 deg off from B on clean frames (a false
+    equilibrium of its nearly tilt-blind c1, c2); coverage moments remove it."""
+    base = dict(method="tahri", initial=POSES_MM_DEG["B"], duration_s=15, robot="free",
+                frames="render")  # fmt: skip
+    cov = run_sim(SimConfig(**base, moments="coverage")).summary
+    assert cov["converged"], cov["final_error"]
+    assert max(abs(v) for v in cov["final_error"].values()) < 1.0  # mm and deg
