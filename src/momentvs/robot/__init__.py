@@ -6,7 +6,7 @@ from .ik import IKResult, UnreachableError, ik, ik_dls, pose_error, pose_error_o
 from .models import CAMERA_MOUNT, TARGET_XYZ, camera_mount, vp6242, vp6242_table_3_1, world_base
 from .sim_arm import ArmState, SimArm
 from .velocity import camera_to_joint_velocity, damped_inverse, scale_to_limits
-from .workspace import sample_workspace_poses, tilt_limits
+from .workspace import sample_workspace_poses
 
 __all__ = [
     "CAMERA_MOUNT",
@@ -28,7 +28,6 @@ __all__ = [
     "sample_workspace_poses",
     "scale_to_limits",
     "solve_ik",
-    "tilt_limits",
     "vp6242",
     "vp6242_table_3_1",
     "world_base",
