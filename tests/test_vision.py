@@ -337,3 +337,20 @@ def test_coverage_moments_track_like_full_frames_and_fall_back_without_contrast(
         assert np.allclose(ra.moments.m, rb.moments.m, rtol=1e-12) is same, plate
     with pytest.raises(InputError, match="moments must be"):
         PipelineConfig(moments="soft")
+
+
+@pytest.mark.parametrize("profile", ["clean", "realistic"])
+@pytest.mark.parametrize("pixel", ["area", "point"])
+def test_compiled_coverage_moments_equal_the_numpy_reference(profile, pixel, monkeypatch):
+    import momentvs.vision as vision
+
+    frame = Renderer("pin", K, profile, seed=6).render(
+        camera_pose=pose_from_thesis(320, 20, 350, 175, 4, 30)
+    )
+    pipe = ImagePipeline(PipelineConfig.for_target("pin", moments="coverage", pixel=pixel), K)
+    compiled = pipe.process(frame, full_frame=True).moments
+    monkeypatch.setattr(vision, "_COVERAGE", [None])
+    reference = pipe.process(frame, full_frame=True).moments
+    # the numpy path reads the shares in float32
+    assert np.allclose(compiled.m, reference.m, rtol=1e-7, atol=0)
+    assert np.allclose(compiled.mu, reference.mu, rtol=1e-6, atol=1e-16)

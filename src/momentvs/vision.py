@@ -194,6 +194,20 @@ def _block_moments():
     return _KERNEL[0]
 
 
+_COVERAGE: list = []
+
+
+def _coverage_kernel():
+    """:func:`momentvs.sim.raster.coverage_block_moments` (numba, on first use), or None."""
+    if not _COVERAGE:
+        try:
+            from .sim.raster import coverage_block_moments
+        except ImportError:  # pragma: no cover - numba is a dependency
+            coverage_block_moments = None
+        _COVERAGE.append(coverage_block_moments)
+    return _COVERAGE[0]
+
+
 def _resolve_intrinsics(intrinsics) -> Intrinsics:
     if isinstance(intrinsics, Intrinsics):
         return intrinsics
@@ -425,6 +439,15 @@ class ImagePipeline:
         inner = cv2.erode(mask, _BAND)
         outer = cv2.dilate(mask, _BAND)
         ring = cv2.subtract(cv2.dilate(mask, _RING), outer)
+        kernel = _coverage_kernel()
+        if kernel is not None:  # one compiled pass; the numpy lines below are its reference
+            out = np.empty((2, cfg.order + 1, cfg.order + 1))
+            centre = (x0 + 0.5 * (x1 - x0 - 1), y0 + 0.5 * (y1 - y0 - 1))
+            ok = kernel(
+                colour, inner, outer, ring, x0, y0, centre[0], centre[1], K.fx, K.fy, K.cx, K.cy,
+                cfg.pixel == "point", out,
+            )  # fmt: skip
+            return Moments(out[0], out[1], cfg.order, False) if ok else None
         if not (cv2.countNonZero(inner) and cv2.countNonZero(ring)):
             return None
         t = np.array(cv2.mean(colour, mask=inner)[:3])

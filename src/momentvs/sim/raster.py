@@ -606,3 +606,141 @@ def block_moments(rows, words, width, u0, v0, oxp, oyp, fx, fy, cx, cy, point, o
                 mu[i, j] = 0.0
     mu[1, 0] = 0.0
     mu[0, 1] = 0.0
+
+
+@_jit
+def coverage_block_moments(
+    colour, inner, outer, ring, u0, v0, oxp, oyp, fx, fy, cx, cy, point, out
+):
+    """Moments of the coverage image of a block (the pipeline's ``moments="coverage"``).
+
+    ``colour`` (h, w, 3) uint8 and the masks ``inner`` (certainly target), ``outer`` (target or
+    its edge band) and ``ring`` (certainly plate), (h, w) uint8, all of one block whose first
+    pixel is frame pixel (u0, v0). The target colour t and the plate colour p are the mean
+    colours over ``inner`` and ``ring``; a band pixel of colour c counts its share
+    ``clip((c - p).(t - p) / |t - p|^2, 0, 1)``, an inner pixel 1, any other 0. ``out`` and the
+    other arguments as in :func:`block_moments`. Returns False (``out`` untouched) when either
+    mask is empty or t and p are less than 10 levels apart.
+    """
+    h, w = inner.shape
+    st = np.zeros(3)
+    sp = np.zeros(3)
+    nt = 0
+    np_ = 0
+    for v in range(h):
+        for c in range(w):
+            if inner[v, c] != 0:
+                nt += 1
+                for k in range(3):
+                    st[k] += colour[v, c, k]
+            elif ring[v, c] != 0:
+                np_ += 1
+                for k in range(3):
+                    sp[k] += colour[v, c, k]
+    if nt == 0 or np_ == 0:
+        return False
+    d = np.empty(3)
+    dd = 0.0
+    pd = 0.0
+    for k in range(3):
+        t = st[k] / nt
+        p = sp[k] / np_
+        d[k] = t - p
+        dd += d[k] * d[k]
+        pd += p * d[k]
+    if dd < 100.0:
+        return False
+    for k in range(3):
+        d[k] /= dd
+    off = pd / dd
+    n = out.shape[1]
+    order = n - 1
+    hx = 1.0 / fx
+    hy = 1.0 / fy
+    ox = (oxp - cx) / fx
+    oy = (oyp - cy) / fy
+    xs = (u0 - 0.5 - cx) / fx - ox  # left edge of column 0, local normalized coordinates
+    inv = np.empty(n + 1)
+    for i in range(n + 1):
+        inv[i] = 1.0 / (i + 1)
+    G = np.empty((w, n))  # G[c, i]: the x-moment of order i of column c
+    for c in range(w):
+        xa = xs + c * hx
+        if point:
+            x = xa + 0.5 * hx
+            q = hx
+            for i in range(n):
+                G[c, i] = q
+                q *= x
+        else:
+            xb = xa + hx
+            qa = xa
+            qb = xb
+            for i in range(n):
+                G[c, i] = (qb - qa) * inv[i]
+                qa *= xa
+                qb *= xb
+    F = np.zeros((w + 1, n))  # prefix sums of G: a run of inner pixels a .. b - 1 adds F[b] - F[a]
+    for c in range(w):
+        for i in range(n):
+            F[c + 1, i] = F[c, i] + G[c, i]
+    local = np.zeros((n, n))
+    r = np.empty(n)
+    pa = np.empty(n + 1)
+    pb = np.empty(n + 1)
+    for v in range(h):
+        for i in range(n):
+            r[i] = 0.0
+        found = False
+        c = 0
+        while c < w:
+            if inner[v, c] != 0:
+                a = c
+                while c < w and inner[v, c] != 0:
+                    c += 1
+                for i in range(n):
+                    r[i] += F[c, i] - F[a, i]
+                found = True
+                continue
+            if outer[v, c] != 0:
+                s = colour[v, c, 0] * d[0] + colour[v, c, 1] * d[1] + colour[v, c, 2] * d[2] - off
+                if s > 0.0:
+                    if s > 1.0:
+                        s = 1.0
+                    found = True
+                    for i in range(n):
+                        r[i] += s * G[c, i]
+            c += 1
+        if found:
+            ya = (v0 + v - 0.5 - cy) / fy - oy
+            if point:
+                _powers(ya + 0.5 * hy, n, pa)
+                for j in range(n):
+                    pa[j] *= hy
+            else:
+                _powers(ya, n + 1, pa)
+                _powers(ya + hy, n + 1, pb)
+                for j in range(n):
+                    pa[j] = (pb[j + 1] - pa[j + 1]) * inv[j]
+            for i in range(n):
+                for j in range(n - i):
+                    local[i, j] += r[i] * pa[j]
+    m = out[0]
+    mu = out[1]
+    m[:] = 0.0
+    mu[:] = 0.0
+    dx = local[1, 0] / local[0, 0]
+    dy = local[0, 1] / local[0, 0]
+    tmp = np.empty((n, n))
+    _shift(local, ox, n, True, tmp)
+    _shift(tmp, oy, n, False, m)
+    _shift(local, -dx, n, True, tmp)
+    _shift(tmp, -dy, n, False, mu)
+    for i in range(n):
+        for j in range(n):
+            if i + j > order:
+                m[i, j] = 0.0
+                mu[i, j] = 0.0
+    mu[1, 0] = 0.0
+    mu[0, 1] = 0.0
+    return True
