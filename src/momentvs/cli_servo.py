@@ -69,7 +69,7 @@ def _gains(text: str | None) -> dict:
 
 _GAINS_HELP = "one gain or one per feature (1/s), or 'tuned' (momentvs tune gains, shipped)"
 _PLANE_HELP = "plane of L: desired, dnn (estimated from the moments) or true (simulator)"
-_MOMENTS_HELP = "image moments: binary (thesis mask) or coverage (sub-pixel, anti-aliased edges)"
+_MOMENTS_HELP = "image moments: coverage (sub-pixel, from edge colours) or binary (thesis mask)"
 
 
 def _base_config(**kw):
@@ -131,7 +131,7 @@ def sim_command(
         None, "--interaction", help="current, desired or mean L (default: the set's)"
     ),
     plane: str = typer.Option(None, "--plane", help=_PLANE_HELP),
-    moments: str = typer.Option("binary", "--moments", help=_MOMENTS_HELP),
+    moments: str = typer.Option("coverage", "--moments", help=_MOMENTS_HELP),
     function_models: str = typer.Option(
         None, "--function-models", help="method function: DIR_X,DIR_Y of `train function`"
     ),
@@ -239,7 +239,7 @@ def compare_command(
         None, "--interaction", help="current, desired or mean L (default: each set's)"
     ),
     plane: str = typer.Option(None, "--plane", help=_PLANE_HELP + " (default: each set's)"),
-    moments: str = typer.Option("binary", "--moments", help=_MOMENTS_HELP),
+    moments: str = typer.Option("coverage", "--moments", help=_MOMENTS_HELP),
     gains: str = typer.Option(
         "default", "--gains", help="default (each set's) or tuned (momentvs tune gains, shipped)"
     ),
@@ -428,7 +428,7 @@ class LiveOptions:
     tuned: bool = False  # gains, interaction, plane from the shipped tuned-gains file
     interaction: str | None = None
     plane: str | None = None  # desired or dnn (None: the set's default)
-    moments: str = "binary"  # the pipeline's step 6: binary or coverage
+    moments: str = "coverage"  # the pipeline's step 6: coverage or binary (thesis)
     max_linear: float = 0.1
     max_angular: float = 0.5
     command: str = "joint"
@@ -887,7 +887,7 @@ def live_command(
     gains: str = typer.Option(None, "--gains", help=_GAINS_HELP),
     interaction: str = typer.Option(None, "--interaction", help="current, desired or mean L"),
     plane: str = typer.Option(None, "--plane", help="plane of L: desired or dnn (estimated)"),
-    moments: str = typer.Option("binary", "--moments", help=_MOMENTS_HELP),
+    moments: str = typer.Option("coverage", "--moments", help=_MOMENTS_HELP),
     command: str = typer.Option("joint", "--command", help="UDP: joint, cartesian or pose"),
     framed: bool = typer.Option(False, "--framed", help="UDP: framed datagrams (seq, CRC32)"),
     state: str = typer.Option("q,qd", "--state", help="UDP state layout: q, q,qd or t,q,qd"),

@@ -198,7 +198,7 @@ class SimConfig:
     interaction: str | None = None  # None: the set's default ("current", "desired", "mean")
     plane: str | None = None  # None: the set's default; "desired", "dnn" or "true" (PLANES)
     tuned: bool = False  # take gains, interaction, plane left None from TUNED_PATH's entry
-    moments: str = "binary"  # rendered frames: the pipeline's step 6, "binary" or "coverage"
+    moments: str = "coverage"  # rendered frames: the pipeline's step 6, "coverage" or "binary"
     dnn_model: str | None = None  # method "dnn": a model folder (None: the shipped model)
     function_models: tuple[str, str] | None = None  # method "function": rx, ry model folders
 
