@@ -284,3 +284,28 @@ def test_fast_pbvs_error_matches_reference_functions():
         atol = 1e-4 if abs(p[3]) > 179 else 1e-9
         np.testing.assert_allclose(L[3:, 3:], theta_u_interaction(tu), atol=atol)
         np.testing.assert_allclose(L[:3, :3], T[:3, :3])
+
+
+def test_fine_tune_from_init_model(trained, data, tmp_path):
+    """--init: starts from the model's weights and normalization, never ends worse on val."""
+    from momentvs.learn.dnn import train_files, weights_sha256
+
+    base = load_model(data / "model")
+    cfg = TINY.replace(epochs=2, lr=1e-3)
+    res = train_files(data / "train.npz", data / "val.npz", cfg, tmp_path / "ft", threads=1,
+                      init=data / "model")  # fmt: skip
+    m = res.model
+    for k in ("x_mean", "x_std", "y_mean", "y_std"):
+        np.testing.assert_array_equal(getattr(m, k), getattr(base, k))
+    h = res.history
+    assert h["best_val"] <= h["init_val"]
+    # the first epoch starts from the init weights: its train loss is near the init's val loss,
+    # far below a fresh network's first epoch
+    assert h["train"][0] < 0.5 * trained.history["train"][0]
+    prov = json.loads((tmp_path / "ft" / "model.json").read_text())["provenance"]
+    assert prov["init_model"]["weights_sha256"] == weights_sha256(base.weights)
+    assert prov["init_model"]["metrics"] == base.meta["metrics"]
+    # a different network is refused with a clear error
+    with pytest.raises(InputError, match="cannot start from"):
+        train_files(data / "train.npz", data / "val.npz", cfg.replace(shared=(8, 8)),
+                    tmp_path / "bad", threads=1, init=data / "model")  # fmt: skip

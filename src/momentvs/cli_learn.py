@@ -61,6 +61,12 @@ def train_dnn_command(
     loss: str = typer.Option(None, "--loss", help="mse or l1."),
     threads: int = typer.Option(None, "--threads", help="torch CPU threads (default <= 2)."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/checkpoint.pt."),
+    init: Path = typer.Option(
+        None,
+        "--init",
+        help="Fine-tune: start from this model's weights and normalization (same network and "
+        "inputs as the preset).",
+    ),  # fmt: skip
 ) -> None:
     """Train the DNN pose features (thesis 5.4): Adam, best model by validation loss."""
     try:
@@ -81,7 +87,8 @@ def train_dnn_command(
                        f"{r.val_loss:.5f}{mark}  lr {r.lr:.2e}  {r.seconds:.1f} s",
                        err=True)  # fmt: skip
 
-        res = train_files(data, val, cfg, out, resume=resume, threads=threads, progress=show)
+        res = train_files(data, val, cfg, out, resume=resume, threads=threads, progress=show,
+                          init=init)  # fmt: skip
     except InputError as exc:
         _fail(exc)
     m = res.model.meta["metrics"]

@@ -16,6 +16,12 @@ epoch and read back with ``torch.load(weights_only=True)``, so an interrupted ru
 (``resume=True``) exactly where it stopped. Shuffling uses a generator seeded by
 ``(seed, epoch)``, so a run is deterministic under its seed (on one machine and thread count)
 whether or not it was interrupted.
+
+Fine-tuning (``init``, CLI ``--init MODEL``): training starts from a saved model of the same
+network and inputs and keeps its normalization; the starting model's validation loss is the
+first candidate for the best, and its path, weight hash, provenance and metrics are stored
+under ``provenance.init_model``. The shipped model is the ``ours`` run fine-tuned on
+realistic-profile data only (``docs/dnn_results.md``).
 """
 
 from __future__ import annotations
@@ -44,12 +50,14 @@ __all__ = [
     "PoseNet",
     "TrainResult",
     "build_net",
+    "check_init",
     "file_sha256",
     "prepare",
     "targets",
     "to_torch",
     "train",
     "train_files",
+    "weights_sha256",
 ]
 
 _ACT = {"relu": nn.ReLU, "leaky_relu": lambda: nn.LeakyReLU(0.01), "tanh": nn.Tanh,
@@ -122,6 +130,20 @@ class Prepared:
     n_dropped: int
 
 
+def check_init(init: DNNModel, cfg: DNNConfig) -> None:
+    """Refuse an ``init`` model whose network or inputs differ from ``cfg`` (InputError)."""
+    a, b = init.config, cfg
+    same = (a.layer_shapes() == b.layer_shapes() and a.inputs == b.inputs
+            and a.rotation == b.rotation and a.activation == b.activation)  # fmt: skip
+    if not same:
+        raise InputError(
+            f"cannot start from {init.path}: its network (inputs {a.inputs}, shared {a.shared}, "
+            f"trans {a.trans}, rot {a.rot}, {a.activation}, {a.rotation}) differs from the "
+            f"config's (inputs {b.inputs}, shared {b.shared}, trans {b.trans}, rot {b.rot}, "
+            f"{b.activation}, {b.rotation})"
+        )
+
+
 def prepare(ds, cfg: DNNConfig, stats=None) -> tuple[Prepared, tuple]:
     """Inputs/targets of a data set; ``stats`` (x_mean, x_std, y_mean, y_std) or computed."""
     X = input_matrix(ds["m"], ds["mu"], cfg.input_names)
@@ -148,6 +170,16 @@ def file_sha256(path) -> str:
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 22), b""):
             h.update(block)
+    return h.hexdigest()
+
+
+def weights_sha256(weights: dict) -> str:
+    """SHA-256 of a model's weights (names, shapes and float32 bytes, in name order)."""
+    h = hashlib.sha256()
+    for k in sorted(weights):
+        a = np.ascontiguousarray(weights[k], np.float32)
+        h.update(f"{k}{a.shape}".encode())
+        h.update(a.tobytes())
     return h.hexdigest()
 
 
@@ -242,11 +274,14 @@ def train(
     progress: Callable[[EpochReport], None] | None = None,
     provenance: dict | None = None,
     stop_after_epochs: int | None = None,
+    init: DNNModel | None = None,
 ) -> TrainResult:
     """Train a model (algorithm of 5.4) and, with ``out``, write it (module docstring).
 
     ``stop_after_epochs`` ends the run (like an interruption, checkpoint kept) after that many
-    new epochs; ``threads`` sets torch's CPU threads (default: at most 2).
+    new epochs; ``threads`` sets torch's CPU threads (default: at most 2). ``init`` (a model of
+    the same network and inputs) fine-tunes: training starts from its weights and keeps its
+    normalization, and its path and weight hash go into the provenance.
     """
     torch.set_num_threads(int(threads or min(2, os.cpu_count() or 1)))
     out = None if out is None else Path(out)
@@ -255,11 +290,20 @@ def train(
         out.mkdir(parents=True, exist_ok=True)
         if ckpt_path.exists() and not resume:
             raise InputError(f"{out} holds a training run; pass --resume or choose another --out")
-    tr, stats = prepare(train_ds, cfg)
+    init_stats = None
+    if init is not None:
+        check_init(init, cfg)
+        init_stats = (init.x_mean, init.x_std, init.y_mean, init.y_std)
+    tr, stats = prepare(train_ds, cfg, init_stats)
     va, _ = prepare(val_ds, cfg, stats)
     Xt, Yt = torch.from_numpy(tr.X), torch.from_numpy(tr.Y)
     Xv, Yv = torch.from_numpy(va.X), torch.from_numpy(va.Y)
     net = build_net(cfg, cfg.seed)
+    init_prov = None
+    if init is not None:
+        net.load_state_dict({k: torch.from_numpy(np.asarray(v, np.float32).copy())
+                             for k, v in init.weights.items()})  # fmt: skip
+        init_prov = {"path": init.path, "weights_sha256": weights_sha256(init.weights)}
     opt_cls = torch.optim.Adam if cfg.optimizer == "adam" else torch.optim.AdamW
     kw = {"weight_decay": cfg.weight_decay} if cfg.optimizer == "adamw" or cfg.weight_decay else {}
     opt = opt_cls(net.parameters(), lr=cfg.lr, **kw)
@@ -267,7 +311,14 @@ def train(
     history = {"train": [], "val": [], "lr": [], "best_epoch": 0, "best_val": math.inf}
     best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
     start = 0
-    cfg_json = json.dumps(asdict(cfg), sort_keys=True)
+    if init_prov is not None:  # the starting point is the first candidate for "best"
+        net.eval()
+        history["best_val"] = float(loss_fn(_predict_norm(net, Xv), Yv))
+        history["init_val"] = history["best_val"]
+    cfg_d = asdict(cfg)
+    if init_prov is not None:
+        cfg_d["init_weights_sha256"] = init_prov["weights_sha256"]
+    cfg_json = json.dumps(cfg_d, sort_keys=True)
     if resume and ckpt_path is not None and ckpt_path.exists():
         try:
             ck = torch.load(ckpt_path, weights_only=True)
@@ -320,6 +371,10 @@ def train(
         if stop_after_epochs is not None and new >= stop_after_epochs and epoch + 1 < cfg.epochs:
             break
     epochs_run = len(history["train"])
+    init_meta = {}
+    if init_prov is not None:  # the starting model's own provenance and metrics
+        init_meta["init_model"] = {**init_prov, "provenance": init.meta.get("provenance"),
+                                   "metrics": init.meta.get("metrics")}  # fmt: skip
     # the best model, as numpy arrays, and its validation metrics in mm / deg
     weights = {k: v.numpy().astype(np.float32) for k, v in best_state.items()}
     meta = {
@@ -334,6 +389,7 @@ def train(
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "n_train": int(len(Xt)),
             "n_val": int(len(Xv)),
+            **init_meta,
             **(provenance or {}),
         },
     }
@@ -357,7 +413,11 @@ def train(
 
 
 def train_files(train_path, val_path, cfg: DNNConfig, out, **kw) -> TrainResult:
-    """:func:`train` on two data-set files, with their SHA-256 in the provenance."""
+    """:func:`train` on two data-set files, with their SHA-256 in the provenance.
+
+    ``init`` may be a model folder (loaded) or a :class:`DNNModel`; it must fit the data's
+    camera and target.
+    """
     from .dataset import load_dataset
 
     tr, va = load_dataset(train_path), load_dataset(val_path)
@@ -368,4 +428,11 @@ def train_files(train_path, val_path, cfg: DNNConfig, out, **kw) -> TrainResult:
         "train_data": {"path": str(train_path), "sha256": file_sha256(train_path), "n": tr.n},
         "val_data": {"path": str(val_path), "sha256": file_sha256(val_path), "n": va.n},
     }
+    init = kw.get("init")
+    if init is not None and isinstance(init, (str, os.PathLike)):
+        from .dnn_model import load_model
+
+        kw["init"] = load_model(init)
+    if kw.get("init") is not None:
+        kw["init"].check_dataset(tr)
     return train(tr, va, cfg, out, provenance=prov, **kw)
