@@ -133,6 +133,24 @@ def test_rendered_moments_agree_with_exact(tmp_path):
         assert ds["mu"][i, 2, 0] == pytest.approx(mom.mu[2, 0], rel=0.02)
 
 
+def test_rendered_coverage_moments_are_stored_and_closer_to_exact(tmp_path):
+    err = {}
+    for moments in ("binary", "coverage"):
+        out = tmp_path / f"{moments}.npz"
+        generate(out, 12, seed=5, mode="render", chunk_size=12, moments=moments)
+        ds = load_dataset(out)
+        assert ds.meta["moments"] == moments
+        K = ds.intrinsics
+        e = []
+        for i in np.flatnonzero(ds["valid"]):
+            mom = _exact_from_stored(ds, i)
+            e.append(abs(ds["m"][i, 1, 0] / ds["m"][i, 0, 0] - mom.xg) * K.fx)
+        err[moments] = max(e)
+    assert err["coverage"] < 0.01 < err["binary"]  # pixels: sub-pixel edges vs the mask
+    with pytest.raises(InputError, match="moments must be"):
+        generate(tmp_path / "x.npz", 4, mode="render", moments="soft")
+
+
 def test_invalid_samples_keep_their_reason(sampler):
     T, _ = sampler.sample(3, np.random.default_rng(0))
     T[1, :3, 3] += T[1, :3, 0] * 0.2  # slide the camera sideways: target leaves the view

@@ -65,6 +65,9 @@ def generate_command(
         None, "--chunk-size", help="Samples per chunk (default 2048 rendered, 16384 exact)."
     ),
     resume: bool = typer.Option(False, "--resume", help="Continue an interrupted run."),
+    moments: str = typer.Option(
+        "binary", "--moments", help="Rendered frames: binary (thesis mask) or coverage moments."
+    ),
 ) -> None:
     """Random poses of Table 3.2 -> frames -> moments (thesis 3.4), written as .npz."""
     from .learn.dataset import generate
@@ -75,7 +78,8 @@ def generate_command(
         with _progress(max(n, 0), "generating") as advance:
             s = generate(out, n, seed=seed, camera=camera, target=target, profile=profile,
                          mode="exact" if exact else "render", workers=workers,
-                         chunk_size=chunk_size, resume=resume, progress=advance)  # fmt: skip
+                         chunk_size=chunk_size, resume=resume, progress=advance,
+                         moments=moments)  # fmt: skip
     except InputError as exc:
         _fail(exc)
     except KeyboardInterrupt:

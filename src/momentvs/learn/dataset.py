@@ -84,7 +84,7 @@ ORDER = 5
 REASONS = ("ok", "target_lost", "several_blobs", "at_border")
 MIN_AREA_PX = 500.0
 DEFAULT_CHUNK = {"render": 2048, "exact": 16384}
-_META_STR = ("format", "software_version", "source", "profile", "target_name", "camera")
+_META_STR = ("format", "software_version", "source", "profile", "target_name", "camera", "moments")
 _META_INT = ("schema_version", "seed", "chunk_size")
 
 
@@ -346,6 +346,7 @@ class GenerateConfig:
     profile: str
     mode: str
     chunk_size: int
+    moments: str = "binary"  # the pipeline's step 6 for rendered frames: binary or coverage
 
     @property
     def n_chunks(self) -> int:
@@ -355,8 +356,8 @@ class GenerateConfig:
         return min(self.chunk_size, self.n - k * self.chunk_size)
 
     def as_dict(self) -> dict:
-        return {k: getattr(self, k) for k in
-                ("n", "seed", "camera", "target", "profile", "mode", "chunk_size")}  # fmt: skip
+        keys = ("n", "seed", "camera", "target", "profile", "mode", "chunk_size", "moments")
+        return {k: getattr(self, k) for k in keys}
 
 
 def _check_config(cfg: GenerateConfig) -> tuple[Target, Intrinsics]:
@@ -368,6 +369,8 @@ def _check_config(cfg: GenerateConfig) -> tuple[Target, Intrinsics]:
         raise InputError(f"mode must be 'render' or 'exact', got {cfg.mode!r}")
     if cfg.profile not in PROFILES:
         raise InputError(f"unknown profile {cfg.profile!r}; known: {', '.join(PROFILES)}")
+    if cfg.moments not in ("binary", "coverage"):
+        raise InputError(f"moments must be 'binary' or 'coverage', got {cfg.moments!r}")
     return load_target(cfg.target), camera_preset(cfg.camera)
 
 
@@ -406,7 +409,7 @@ _WORKER_LOCK = threading.Lock()  # the exact path's worker threads share the cac
 
 def _tools(cfg: GenerateConfig):
     """Sampler, renderer and pipeline of a configuration, built once per process."""
-    key = (cfg.camera, cfg.target, cfg.profile, cfg.mode, cfg.seed)
+    key = (cfg.camera, cfg.target, cfg.profile, cfg.mode, cfg.seed, cfg.moments)
     with _WORKER_LOCK:
         return _tools_locked(cfg, key)
 
@@ -423,7 +426,9 @@ def _tools_locked(cfg: GenerateConfig, key):
 
             # the renderer's cached noise tiles come from the master seed (same in all workers)
             renderer = Renderer(target, cfg.camera, cfg.profile, seed=[cfg.seed, 2**31])
-            pipe = ImagePipeline(PipelineConfig.for_target(target, tracking=False), cfg.camera)
+            pipe = ImagePipeline(
+                PipelineConfig.for_target(target, tracking=False, moments=cfg.moments), cfg.camera
+            )
         _WORKER_CACHE.clear()
         tools = _WORKER_CACHE[key] = (sampler, renderer, pipe)
     return tools
@@ -564,6 +569,7 @@ def generate(
     resume: bool = False,
     progress: Callable[[int], None] | None = None,
     stop_after_chunks: int | None = None,
+    moments: str = "binary",
 ) -> GenerateSummary:
     """Generate a data set of ``n`` random poses (thesis 3.4) into ``out`` (.npz).
 
@@ -585,12 +591,15 @@ def generate(
         Called with the number of samples of every finished chunk.
     stop_after_chunks : int, optional
         Stop (raising KeyboardInterrupt) after this many new chunks: simulates an interruption.
+    moments : "binary" or "coverage"
+        The image pipeline's step 6 for rendered frames (:class:`~momentvs.vision.
+        PipelineConfig`); the thesis' binary mask by default.
     """
     out = Path(out)
     if workers < 1:
         raise InputError(f"--workers must be >= 1, got {workers}")
     cfg = GenerateConfig(int(n), int(seed), camera, str(target), profile, mode,
-                         int(chunk_size or DEFAULT_CHUNK.get(mode, 2048)))  # fmt: skip
+                         int(chunk_size or DEFAULT_CHUNK.get(mode, 2048)), moments)  # fmt: skip
     tgt, _ = _check_config(cfg)
     if not out.parent.exists():
         raise InputError(f"output folder does not exist: {out.parent}")
@@ -681,6 +690,7 @@ def _merge(out: Path, parts: Path, cfg: GenerateConfig, target: Target) -> None:
         "software_version": __version__,
         "source": cfg.mode,
         "profile": cfg.profile if cfg.mode == "render" else "none",
+        "moments": cfg.moments if cfg.mode == "render" else "exact",
         "seed": cfg.seed,
         "target_name": target.name,
         "camera": cfg.camera,
