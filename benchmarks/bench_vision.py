@@ -142,7 +142,7 @@ def main() -> None:
         def step(renderer=renderer, p=p, out=out, state=state):
             T = poses[state["i"] % len(poses)]
             state["i"] += 1
-            renderer.render(camera_pose=T, out=out)
+            renderer.render(camera_pose=T, out=out, incremental=True)
             return p.process(out)
 
         t_step = _median_us(step, n=800)

@@ -359,3 +359,24 @@ def cv2_in_range(frame, t):
     import cv2
 
     return cv2.inRange(frame.astype(np.uint8), t.seg_lower, t.seg_upper) > 0
+
+
+@pytest.mark.parametrize("profile", ["clean", "realistic"])
+def test_incremental_rendering_equals_full_frames(profile):
+    """Resetting only the region the last frame drew gives the same frames, through target
+    loss, a plate leaving the view and a buffer it did not draw last."""
+    full = Renderer("pin", "d415-640x480", profile, seed=3)
+    inc = Renderer("pin", "d415-640x480", profile, seed=3)
+    buf = np.empty(full.shape, np.uint8)
+    poses = [(307.5 + 60 * np.sin(k), 40 * np.cos(2 * k), 280 + 8 * k, 180 + k, -k, 20 * k)
+             for k in range(6)]  # fmt: skip
+    poses += [(307.5, 600, 300, 180, 0, 0), (330, -20, 250, 185, 5, 40), (300, 0, 160, 180, 0, 0)]
+    for i, pose in enumerate(poses):
+        T = pose_from_thesis(*pose)
+        a = full.render(camera_pose=T)
+        if i == 7:  # another buffer: drawn in full, then incremental again on it
+            other = np.zeros_like(buf)
+            b = inc.render(camera_pose=T, out=other, incremental=True)
+        else:
+            b = inc.render(camera_pose=T, out=buf, incremental=True)
+        assert np.array_equal(a, b), pose

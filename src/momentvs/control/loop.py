@@ -321,7 +321,7 @@ class RenderFrameSource:
         st, T, pts = _outline_in_camera(self.robot, self.T_world_target, self._outline)
         if pts is None:
             return Frame(st.t, verdict=Verdict.TARGET_LOST)
-        img = self.renderer.render(T, out=self._buf)
+        img = self.renderer.render(T, out=self._buf, incremental=True)
         plane = plane_coefficients(T[:3, 2], T[:3, 3])
         return Frame(st.t, image=img, plane=plane, points=pts[:, :2] / pts[:, 2:3])
 

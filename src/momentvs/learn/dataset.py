@@ -469,7 +469,9 @@ def compute_chunk(cfg: GenerateConfig, k: int, *, reference: bool = False,
         frame = np.empty(renderer.shape, np.uint8)
         Tt = sampler.target_pose
         for i in range(n):
-            res = pipe.process(renderer.render(camera_pose=T[i], target_pose=Tt, out=frame))
+            res = pipe.process(
+                renderer.render(camera_pose=T[i], target_pose=Tt, out=frame, incremental=True)
+            )
             reason[i] = codes[res.reason]
             area[i] = res.area_px
             if res.valid:

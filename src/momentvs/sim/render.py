@@ -516,6 +516,7 @@ class Renderer:
         self._out_views = (None, None, None)
         self._uv = self._puv = self._fill = None  # the projection kernel's outputs
         self._plates = None  # realistic: the shaded, noisy plate over the frame (built lazily)
+        self._dirty = None  # (buffer, background variant, box) the last frame drew into
         self._plate_convex = _is_convex(self.target.plate)
         # silhouette then plate vertices, homogeneous in the target frame: (X, Y, 0, 1)
         both = np.concatenate([self.target.outline, self.target.plate])
@@ -583,12 +584,16 @@ class Renderer:
         camera_pose=None,
         target_pose=None,
         out: np.ndarray | None = None,
+        incremental: bool = False,
     ) -> np.ndarray:
         """Render one RGB frame (H, W, 3) uint8.
 
         Give either ``T_cam_target`` (target frame in the camera frame) or ``camera_pose``
         (camera in the base frame, SI 4x4) with ``target_pose`` (target in the base frame,
-        default :data:`DEFAULT_TARGET_POSE`). ``out`` reuses a frame buffer.
+        default :data:`DEFAULT_TARGET_POSE`). ``out`` reuses a frame buffer. ``incremental``:
+        ``out`` still holds this renderer's previous frame, unchanged, so only the region that
+        frame drew (its plate's box) is reset to the background instead of the whole frame;
+        the result is the same frame (tested).
 
         Raises InputError if the silhouette is behind the camera. The plate is clipped at the
         camera plane; a target outside the field of view gives a frame of plate and table.
@@ -611,7 +616,14 @@ class Renderer:
             raise InputError(f"out must be a uint8 array of shape {self.shape}")
         bgs = self._backgrounds
         self._variant = int(self.rng.integers(len(bgs))) if len(bgs) > 1 else 0
-        np.copyto(out, bgs[self._variant])
+        last = self._dirty
+        if incremental and last is not None and last[0] is out and last[1] == self._variant:
+            u0, v0, u1, v1 = last[2]
+            if u1 > u0 and v1 > v0:
+                np.copyto(out[v0:v1, u0:u1], bgs[self._variant][v0:v1, u0:u1])
+        else:
+            np.copyto(out, bgs[self._variant])
+        self._dirty = (out, self._variant, (0, 0, 0, 0))
         blur_pad = math.ceil(3 * pr.blur_sigma) + 1 if pr.blur_sigma else 0
 
         # project with P = K [R | t]: the third coordinate is the depth
@@ -654,6 +666,8 @@ class Renderer:
             raise InputError(
                 "the target is behind the camera (or crosses its plane): cannot render"
             )
+        if len(puv):  # everything drawn below lies in the plate's box and the silhouette's
+            self._dirty = (out, self._variant, _union_box(pbox, tbox))
         if pr.colour_jitter:
             dc = self.rng.normal(0, pr.colour_jitter, 3)
             colour = tuple(
@@ -774,6 +788,15 @@ class Renderer:
         return self.render(
             camera_pose=pose_from_thesis(x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg), **kw
         )
+
+
+def _union_box(a, b) -> tuple[int, int, int, int]:
+    """The smallest box (u0, v0, u1, v1) holding boxes a and b (an empty one is ignored)."""
+    boxes = [x for x in (a, b) if x[2] > x[0] and x[3] > x[1]]
+    if not boxes:
+        return (0, 0, 0, 0)
+    return (min(x[0] for x in boxes), min(x[1] for x in boxes),
+            max(x[2] for x in boxes), max(x[3] for x in boxes))  # fmt: skip
 
 
 def _clip_box(poly: np.ndarray, lo: float, hi: float) -> np.ndarray:
