@@ -354,3 +354,22 @@ def test_compiled_coverage_moments_equal_the_numpy_reference(profile, pixel, mon
     # the numpy path reads the shares in float32
     assert np.allclose(compiled.m, reference.m, rtol=1e-7, atol=0)
     assert np.allclose(compiled.mu, reference.mu, rtol=1e-6, atol=1e-16)
+
+
+@pytest.mark.parametrize("profile", ["clean", "realistic"])
+def test_a_roi_hint_gives_the_full_frame_result(profile):
+    r = Renderer("pin", K, profile, seed=2)
+    pipe = ImagePipeline(PipelineConfig.for_target("pin", tracking=False), K)
+    rng = np.random.default_rng(4)
+    for _ in range(8):
+        pose = (307.5 + rng.uniform(-60, 60), rng.uniform(-60, 60), rng.uniform(200, 450),
+                180 + rng.uniform(-10, 10), rng.uniform(-10, 10),
+                rng.uniform(-180, 180))  # fmt: skip
+        frame = r.render(camera_pose=pose_from_thesis(*pose))
+        hints = [r.last_box, (0, 0, 40, 40)]  # the silhouette's box, and a wrong one
+        full = pipe.process(frame, full_frame=True)
+        for hint in hints:
+            res = pipe.process(frame, hint=hint)
+            assert res.reason is full.reason and res.bbox == full.bbox
+            if full.valid:
+                assert np.allclose(res.moments.m, full.moments.m, rtol=1e-12, atol=1e-18)

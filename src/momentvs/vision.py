@@ -281,14 +281,26 @@ class ImagePipeline:
 
     # -- processing ----------------------------------------------------------------------------
 
-    def process(self, rgb, full_frame: bool = False) -> VisionResult:
+    def process(self, rgb, full_frame: bool = False, hint=None) -> VisionResult:
         """Run the pipeline on one RGB uint8 frame (H, W, 3); see the module docstring.
 
-        ``full_frame=True`` ignores the tracking ROI for this frame.
+        ``full_frame=True`` ignores the tracking ROI for this frame. ``hint`` (u0, v0, u1, v1):
+        where the target is expected in this frame (e.g. the renderer's silhouette box), used
+        as the tracking ROI instead of the last detection, with the same guarantee: the result
+        equals the full frame's (the full frame is processed when in-range pixels reach the
+        ROI's edge or the ROI result is not valid).
         """
         rgb = self._check(rgb)
         cfg = self.config
         h, w = rgb.shape[:2]
+        if hint is not None and not full_frame:
+            u0, v0, u1, v1 = (int(x) for x in hint)
+            if u1 > u0 and v1 > v0:
+                g = cfg.roi_margin_px
+                roi = (max(u0 - g, 0), max(v0 - g, 0), min(u1 + g, w), min(v1 + g, h))
+                res = self._run(rgb, roi, tracked=True)
+                if res is not None:
+                    return self._remember(res)
         use_roi = (
             cfg.tracking
             and not full_frame

@@ -469,9 +469,8 @@ def compute_chunk(cfg: GenerateConfig, k: int, *, reference: bool = False,
         frame = np.empty(renderer.shape, np.uint8)
         Tt = sampler.target_pose
         for i in range(n):
-            res = pipe.process(
-                renderer.render(camera_pose=T[i], target_pose=Tt, out=frame, incremental=True)
-            )
+            img = renderer.render(camera_pose=T[i], target_pose=Tt, out=frame, incremental=True)
+            res = pipe.process(img, hint=renderer.last_box)  # equal to the full frame's result
             reason[i] = codes[res.reason]
             area[i] = res.area_px
             if res.valid:

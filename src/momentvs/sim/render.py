@@ -517,6 +517,7 @@ class Renderer:
         self._uv = self._puv = self._fill = None  # the projection kernel's outputs
         self._plates = None  # realistic: the shaded, noisy plate over the frame (built lazily)
         self._dirty = None  # (buffer, background variant, box) the last frame drew into
+        self.last_box = None  # the last frame's silhouette box: a hint for the pipeline's ROI
         self._plate_convex = _is_convex(self.target.plate)
         # silhouette then plate vertices, homogeneous in the target frame: (X, Y, 0, 1)
         both = np.concatenate([self.target.outline, self.target.plate])
@@ -624,6 +625,7 @@ class Renderer:
         else:
             np.copyto(out, bgs[self._variant])
         self._dirty = (out, self._variant, (0, 0, 0, 0))
+        self.last_box = None
         blur_pad = math.ceil(3 * pr.blur_sigma) + 1 if pr.blur_sigma else 0
 
         # project with P = K [R | t]: the third coordinate is the depth
@@ -668,6 +670,7 @@ class Renderer:
             )
         if len(puv):  # everything drawn below lies in the plate's box and the silhouette's
             self._dirty = (out, self._variant, _union_box(pbox, tbox))
+        self.last_box = tbox  # the silhouette's pixel box (u0, v0, u1, v1), clipped to the frame
         if pr.colour_jitter:
             dc = self.rng.normal(0, pr.colour_jitter, 3)
             colour = tuple(
