@@ -331,9 +331,11 @@ class ImagePipeline:
         if last is None or new is None:
             self._motion = None
         else:  # the largest shift of an edge of the box
-            a, b = (last[0], last[1], last[0] + last[2], last[1] + last[3]), new
-            b = (b[0], b[1], b[0] + b[2], b[1] + b[3])
-            self._motion = max(abs(x - y) for x, y in zip(a, b, strict=True))
+            lu, lv, lw, lh = last
+            nu, nv, nw, nh = new
+            self._motion = max(
+                abs(lu - nu), abs(lv - nv), abs(lu + lw - nu - nw), abs(lv + lh - nv - nh)
+            )
         self._last_bbox = new
         return res
 

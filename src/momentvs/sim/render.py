@@ -795,11 +795,16 @@ class Renderer:
 
 def _union_box(a, b) -> tuple[int, int, int, int]:
     """The smallest box (u0, v0, u1, v1) holding boxes a and b (an empty one is ignored)."""
-    boxes = [x for x in (a, b) if x[2] > x[0] and x[3] > x[1]]
-    if not boxes:
-        return (0, 0, 0, 0)
-    return (min(x[0] for x in boxes), min(x[1] for x in boxes),
-            max(x[2] for x in boxes), max(x[3] for x in boxes))  # fmt: skip
+    a_empty = a[2] <= a[0] or a[3] <= a[1]
+    b_empty = b[2] <= b[0] or b[3] <= b[1]
+    if a_empty or b_empty:
+        return (0, 0, 0, 0) if a_empty and b_empty else tuple(b if a_empty else a)
+    return (
+        a[0] if a[0] < b[0] else b[0],
+        a[1] if a[1] < b[1] else b[1],
+        a[2] if a[2] > b[2] else b[2],
+        a[3] if a[3] > b[3] else b[3],
+    )
 
 
 def _clip_box(poly: np.ndarray, lo: float, hi: float) -> np.ndarray:
