@@ -255,7 +255,14 @@ def plane_mode(fs, plane: str | None) -> str:
 
 
 def _reference(fs, cfg: SimConfig, T_desired, intrinsics, target):
-    """s*, L* from the desired view, measured the way the run measures (render or exact)."""
+    """s*, L* from the desired view, measured the way the run measures (render or exact).
+
+    The desired view is rendered in the run's scene: the renderer's seed fixes the scene (the
+    realistic profile's lighting direction, noise tiles), so the reference uses the run's seed.
+    With another seed the desired view was lit from another side than the run, a systematic
+    feature offset: the DNN then settled 0.6 mm and 0.12 deg from the goal (0.004 mm, 0.01 deg
+    with one scene).
+    """
     from ..sim.render import Renderer, camera_from_target, exact_moments
     from ..vision import ImagePipeline, PipelineConfig
 
@@ -265,7 +272,7 @@ def _reference(fs, cfg: SimConfig, T_desired, intrinsics, target):
     view = exact_moments(T_ct, target)
     if cfg.frames == "exact":
         return fs.reference(view.moments, view.plane), None
-    renderer = Renderer(target, intrinsics, cfg.profile, seed=cfg.seed + 7919)
+    renderer = Renderer(target, intrinsics, cfg.profile, seed=cfg.seed)
     pipe = ImagePipeline(PipelineConfig.for_target(target, moments=cfg.moments), intrinsics)
     frames = DNN_REFERENCE_FRAMES if isinstance(fs, DNNFeatureSet) else 1
     views = []
