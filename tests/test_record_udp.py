@@ -7,7 +7,6 @@ renderer as its camera. Every server is shut down and every socket closed; runs 
 from __future__ import annotations
 
 import socket
-import time
 
 import numpy as np
 import pytest
@@ -22,6 +21,8 @@ from momentvs.learn.record import UDPRecordingRobot, record, udp_recorder
 from momentvs.moments import polygon_moments
 from momentvs.robot import vp6242
 
+from .test_live import _udp, wait
+
 SPEED = 8.0
 Q_A = initial_joints(vp6242(), "A")
 WAIT = 4.0  # loop seconds (0.5 s wall): a loaded test host must not read as a robot fault
@@ -32,17 +33,6 @@ def server():
     srv = RobotServer(q0=Q_A, speed=SPEED, watchdog_s=0.5, log=lambda m: None).start()
     yield srv
     srv.shutdown()
-
-
-def _wait(cond, timeout=2.0):
-    deadline = time.perf_counter() + timeout
-    while time.perf_counter() < deadline and not cond():
-        time.sleep(0.005)
-    return cond()
-
-
-def _udp(srv) -> str:
-    return f"udp://127.0.0.1:{srv.address[1]}"
 
 
 def _exact(ds, i):
@@ -68,7 +58,7 @@ def test_record_over_udp_moves_the_arm_and_keeps_valid_frames(server):
     assert travelled > 0.02
     st = server.stats()
     assert st["commands"] >= s.frames and st["rejected_total"] == 0
-    assert _wait(lambda: not np.any(server.last_command))  # close() stopped the arm
+    assert wait(lambda: not np.any(server.last_command))  # close() stopped the arm
     # moments measured on the frames agree with the exact moments of the recorded poses
     K = ds.intrinsics
     for i in np.linspace(0, ds.n - 1, 5).astype(int):

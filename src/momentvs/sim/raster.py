@@ -23,6 +23,7 @@ import numpy as np
 __all__ = ["coverage", "draw"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_jit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 
 
 @_jit
@@ -478,6 +479,52 @@ def _shift(m, t, n, along_x, out):
                 out[q, p] = acc
 
 
+@_jit_inline
+def _column_table(width, xs, hx, point, n, inv, F):
+    """F[c, i]: the x-moments of order i of columns 0 .. c - 1 (c = 0 .. width), so a run of
+    columns a .. b - 1 adds F[b] - F[a]. Area pixels: the antiderivative x^(i+1) / (i+1) at
+    the left edge of column c (exact); point pixels: prefix sums of hx x_c^i at the centres.
+    ``xs``: left edge of column 0, ``hx``: the column width (normalized coordinates)."""
+    if point:
+        for i in range(n):
+            F[0, i] = 0.0
+        for c in range(width):
+            x = xs + (c + 0.5) * hx
+            p = hx
+            for i in range(n):
+                F[c + 1, i] = F[c, i] + p
+                p *= x
+    else:
+        for c in range(width + 1):
+            x = xs + c * hx
+            p = x
+            for i in range(n):
+                F[c, i] = p * inv[i]
+                p *= x
+
+
+@_jit_inline
+def _finish(local, ox, oy, n, out):
+    """out[0], out[1]: raw moments about the principal point and central moments of the sums
+    ``local`` taken about (ox, oy), zero where i + j > n - 1 (``local[0, 0]`` > 0)."""
+    m = out[0]
+    mu = out[1]
+    dx = local[1, 0] / local[0, 0]
+    dy = local[0, 1] / local[0, 0]
+    tmp = np.empty((n, n))
+    _shift(local, ox, n, True, tmp)
+    _shift(tmp, oy, n, False, m)
+    _shift(local, -dx, n, True, tmp)
+    _shift(tmp, -dy, n, False, mu)
+    for i in range(n):
+        for j in range(n):
+            if i + j > n - 1:
+                m[i, j] = 0.0
+                mu[i, j] = 0.0
+    mu[1, 0] = 0.0
+    mu[0, 1] = 0.0
+
+
 @_jit
 def block_moments(rows, words, width, u0, v0, oxp, oyp, fx, fy, cx, cy, point, out):
     """Moments of the nonzero pixels of a 0/255 block, in normalized image coordinates.
@@ -506,7 +553,6 @@ def block_moments(rows, words, width, u0, v0, oxp, oyp, fx, fy, cx, cy, point, o
     Each row is read as runs of nonzero pixels, eight pixels at a time where ``words`` is given.
     """
     n = out.shape[1]
-    order = n - 1
     h = rows.shape[0]
     nw = words.shape[1] if words.shape[0] == h else 0
     full = min(nw, width // 8)
@@ -520,28 +566,11 @@ def block_moments(rows, words, width, u0, v0, oxp, oyp, fx, fy, cx, cy, point, o
     ox = (oxp - cx) / fx
     oy = (oyp - cy) / fy
     xs = (u0 - 0.5 - cx) / fx - ox  # left edge of column 0, local normalized coordinates
-    # F[c, i]: the x-moments of columns 0 .. c - 1, so a run a .. b - 1 adds F[b] - F[a]
-    # (area: the antiderivative x^(i+1) / (i+1) at the left edge of column c, exactly)
-    F = np.empty((width + 1, n))
     inv = np.empty(n + 1)
     for i in range(n + 1):
         inv[i] = 1.0 / (i + 1)
-    if point:
-        for i in range(n):
-            F[0, i] = 0.0
-        for c in range(width):
-            x = xs + (c + 0.5) * hx
-            p = hx
-            for i in range(n):
-                F[c + 1, i] = F[c, i] + p
-                p *= x
-    else:
-        for c in range(width + 1):
-            x = xs + c * hx
-            p = x
-            for i in range(n):
-                F[c, i] = p * inv[i]
-                p *= x
+    F = np.empty((width + 1, n))
+    _column_table(width, xs, hx, point, n, inv, F)
     edges = np.empty(width + 1, np.int64)  # where runs start and end, alternately
     for v in range(h):
         brow = rows[v]
@@ -586,26 +615,9 @@ def block_moments(rows, words, width, u0, v0, oxp, oyp, fx, fy, cx, cy, point, o
             for i in range(n):
                 for j in range(n - i):
                     local[i, j] += r[i] * pa[j]
-    m = out[0]
-    mu = out[1]
-    m[:] = 0.0
-    mu[:] = 0.0
-    if local[0, 0] <= 0.0:
-        return
-    dx = local[1, 0] / local[0, 0]
-    dy = local[0, 1] / local[0, 0]
-    tmp = np.empty((n, n))
-    _shift(local, ox, n, True, tmp)
-    _shift(tmp, oy, n, False, m)
-    _shift(local, -dx, n, True, tmp)
-    _shift(tmp, -dy, n, False, mu)
-    for i in range(n):
-        for j in range(n):
-            if i + j > order:
-                m[i, j] = 0.0
-                mu[i, j] = 0.0
-    mu[1, 0] = 0.0
-    mu[0, 1] = 0.0
+    out[:] = 0.0
+    if local[0, 0] > 0.0:
+        _finish(local, ox, oy, n, out)
 
 
 @_jit
@@ -654,7 +666,6 @@ def coverage_block_moments(
         d[k] /= dd
     off = pd / dd
     n = out.shape[1]
-    order = n - 1
     hx = 1.0 / fx
     hy = 1.0 / fy
     ox = (oxp - cx) / fx
@@ -663,27 +674,10 @@ def coverage_block_moments(
     inv = np.empty(n + 1)
     for i in range(n + 1):
         inv[i] = 1.0 / (i + 1)
-    G = np.empty((w, n))  # G[c, i]: the x-moment of order i of column c
-    for c in range(w):
-        xa = xs + c * hx
-        if point:
-            x = xa + 0.5 * hx
-            q = hx
-            for i in range(n):
-                G[c, i] = q
-                q *= x
-        else:
-            xb = xa + hx
-            qa = xa
-            qb = xb
-            for i in range(n):
-                G[c, i] = (qb - qa) * inv[i]
-                qa *= xa
-                qb *= xb
-    F = np.zeros((w + 1, n))  # prefix sums of G: a run of inner pixels a .. b - 1 adds F[b] - F[a]
-    for c in range(w):
-        for i in range(n):
-            F[c + 1, i] = F[c, i] + G[c, i]
+    F = np.empty((w + 1, n))  # a run of columns a .. b - 1 adds F[b] - F[a]
+    _column_table(w, xs, hx, point, n, inv, F)
+    # the row sums below are written out as in block_moments: a helper call per row cost that
+    # kernel 25 % (measured)
     local = np.zeros((n, n))
     r = np.empty(n)
     pa = np.empty(n + 1)
@@ -709,7 +703,7 @@ def coverage_block_moments(
                         s = 1.0
                     found = True
                     for i in range(n):
-                        r[i] += s * G[c, i]
+                        r[i] += s * (F[c + 1, i] - F[c, i])
             c += 1
         if found:
             ya = (v0 + v - 0.5 - cy) / fy - oy
@@ -725,22 +719,8 @@ def coverage_block_moments(
             for i in range(n):
                 for j in range(n - i):
                     local[i, j] += r[i] * pa[j]
-    m = out[0]
-    mu = out[1]
-    m[:] = 0.0
-    mu[:] = 0.0
-    dx = local[1, 0] / local[0, 0]
-    dy = local[0, 1] / local[0, 0]
-    tmp = np.empty((n, n))
-    _shift(local, ox, n, True, tmp)
-    _shift(tmp, oy, n, False, m)
-    _shift(local, -dx, n, True, tmp)
-    _shift(tmp, -dy, n, False, mu)
-    for i in range(n):
-        for j in range(n):
-            if i + j > order:
-                m[i, j] = 0.0
-                mu[i, j] = 0.0
-    mu[1, 0] = 0.0
-    mu[0, 1] = 0.0
+    if local[0, 0] <= 0.0:  # every band pixel read as plate and no interior: nothing
+        return False
+    out[:] = 0.0
+    _finish(local, ox, oy, n, out)
     return True
