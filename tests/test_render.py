@@ -380,3 +380,86 @@ def test_incremental_rendering_equals_full_frames(profile):
         else:
             b = inc.render(camera_pose=T, out=buf, incremental=True)
         assert np.array_equal(a, b), pose
+
+
+def _dataset_poses(n, seed):
+    from momentvs.learn.sampler import PoseSampler
+
+    T, _ = PoseSampler(load_target("pin"), K).sample(n, np.random.default_rng(seed))
+    return T
+
+
+@pytest.mark.parametrize("profile", ["clean", "realistic"])
+def test_clipped_frames_equal_whole_frames_in_the_clip(profile):
+    """``clip_margin`` draws only the silhouette's box grown by the margin, inside the plate or
+    across its edge, with the pixels (and the random numbers) of the whole frame."""
+    whole = Renderer("pin", K, profile, seed=5)
+    clipped = Renderer("pin", K, profile, seed=5)
+    a = np.empty(whole.shape, np.uint8)
+    b = np.zeros(whole.shape, np.uint8)
+    inside = across = 0
+    for T in _dataset_poses(150, 3):
+        whole.render(camera_pose=T, out=a, incremental=True)
+        clipped.render(camera_pose=T, out=b, clip_margin=12)
+        box = clipped.last_clip
+        assert box is not None and clipped.last_box == whole.last_box
+        u0, v0, u1, v1 = box
+        assert u0 <= max(whole.last_box[0] - 12, 0) and v1 >= min(whole.last_box[3] + 12, 480)
+        assert np.array_equal(a[v0:v1, u0:u1], b[v0:v1, u0:u1])
+        plate = clipped.target.plate_colour
+        ends = ((v0, u0), (v0, u1 - 1), (v1 - 1, u0), (v1 - 1, u1 - 1))
+        corners = [tuple(a[v, u]) for v, u in ends]
+        if profile == "clean" and all(c == plate for c in corners):
+            inside += 1
+        elif profile == "clean":
+            across += 1
+    assert np.array_equal(whole.rng.random(3), clipped.rng.random(3))  # same random numbers
+    if profile == "clean":
+        assert inside > 20 and across > 20  # both ways of drawing the clip were tested
+
+
+def test_clip_falls_back_to_the_whole_frame_and_incremental_after_a_clip():
+    r = Renderer("pin", K)
+    ref = Renderer("pin", K)
+    buf = np.empty(r.shape, np.uint8)
+    T = camera_from_target(desired_camera_pose())
+    r.render(T, out=buf, clip_margin=8)
+    assert r.last_clip is not None
+    away = pose_from_thesis(307.5, 600, 300, 180, 0, 0)  # the target out of view: drawn whole
+    frame = r.render(camera_pose=away, out=buf, incremental=True, clip_margin=8)
+    assert r.last_clip is None and np.array_equal(frame, ref.render(camera_pose=away))
+    r.render(T, out=buf, clip_margin=8)
+    frame = r.render(T, out=buf, incremental=True)  # the buffer no longer holds a whole frame
+    assert np.array_equal(frame, ref.render(T))
+
+
+def test_plate_spans_kernel_equals_numpy_and_does_not_depend_on_the_box():
+    from momentvs.sim import raster
+    from momentvs.sim.render import _convex_spans
+
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        n = int(rng.integers(3, 9))
+        ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+        c, rad = rng.uniform(-100, 400, 2), rng.uniform(5, 300)
+        poly = np.column_stack([c[0] + rad * np.cos(ang), c[1] + rad * np.sin(ang)])
+        full = np.empty((240, 2), np.int64)
+        raster.convex_spans(poly, n, 0, 0, 320, 240, full)
+        assert np.array_equal(full, _convex_spans(poly, (0, 0, 320, 240)))
+        u0, v0 = int(rng.integers(0, 200)), int(rng.integers(0, 150))
+        u1, v1 = u0 + int(rng.integers(1, 120)), v0 + int(rng.integers(1, 90))
+        sub = np.empty((v1 - v0, 2), np.int64)
+        raster.convex_spans(poly, n, u0, v0, u1, v1, sub)
+        expect = np.clip(full[v0:v1], u0, u1)
+        expect[expect[:, 1] <= expect[:, 0]] = u0
+        got = sub.copy()
+        got[got[:, 1] <= got[:, 0]] = u0
+        assert np.array_equal(got, expect)
+        # every centre inside the spans is inside the polygon, every centre outside is outside
+        vv, uu = np.mgrid[0:240, 0:320]
+        inside = (uu >= full[vv, 0]) & (uu < full[vv, 1])
+        e = np.roll(poly, -1, axis=0) - poly
+        side = e[:, 0] * (vv[..., None] - poly[:, 1]) - e[:, 1] * (uu[..., None] - poly[:, 0])
+        strict = np.all(side > 1e-9, axis=-1) | np.all(side < -1e-9, axis=-1)
+        outside = np.any(side > 1e-9, axis=-1) & np.any(side < -1e-9, axis=-1)
+        assert not np.any(strict & ~inside) and not np.any(outside & inside)

@@ -373,3 +373,14 @@ def test_a_roi_hint_gives_the_full_frame_result(profile):
             assert res.reason is full.reason and res.bbox == full.bbox
             if full.valid:
                 assert np.allclose(res.moments.m, full.moments.m, rtol=1e-12, atol=1e-18)
+
+
+def test_hint_only_returns_none_instead_of_the_full_frame():
+    r = Renderer("pin", K)
+    pipe = ImagePipeline(PipelineConfig.for_target("pin", tracking=False), K)
+    frame = r.render(camera_pose=pose_from_thesis(307.5, 10, 300, 180, 2, 30))
+    good = pipe.process(frame, hint=r.last_box, hint_only=True)
+    assert good is not None and good.valid and good.tracked
+    assert pipe.process(frame, hint=(0, 0, 40, 40), hint_only=True) is None
+    assert pipe.process(frame, hint=(5, 5, 5, 5), hint_only=True) is None  # an empty hint
+    assert pipe.process(frame, hint=(0, 0, 40, 40)).valid  # without hint_only: the full frame

@@ -281,14 +281,17 @@ class ImagePipeline:
 
     # -- processing ----------------------------------------------------------------------------
 
-    def process(self, rgb, full_frame: bool = False, hint=None) -> VisionResult:
+    def process(self, rgb, full_frame: bool = False, hint=None,
+                hint_only: bool = False) -> VisionResult | None:  # fmt: skip
         """Run the pipeline on one RGB uint8 frame (H, W, 3); see the module docstring.
 
         ``full_frame=True`` ignores the tracking ROI for this frame. ``hint`` (u0, v0, u1, v1):
         where the target is expected in this frame (e.g. the renderer's silhouette box), used
         as the tracking ROI instead of the last detection, with the same guarantee: the result
         equals the full frame's (the full frame is processed when in-range pixels reach the
-        ROI's edge or the ROI result is not valid).
+        ROI's edge or the ROI result is not valid). ``hint_only``: return None instead of
+        processing the full frame then (for frames drawn only near the target,
+        ``Renderer.render(clip_margin=...)``).
         """
         rgb = self._check(rgb)
         cfg = self.config
@@ -301,6 +304,8 @@ class ImagePipeline:
                 res = self._run(rgb, roi, tracked=True)
                 if res is not None:
                     return self._remember(res)
+            if hint_only:
+                return None
         use_roi = (
             cfg.tracking
             and not full_frame

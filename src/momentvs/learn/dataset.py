@@ -434,13 +434,55 @@ def _tools_locked(cfg: GenerateConfig, key):
     return tools
 
 
+def _render_samples(renderer, pipe, T, target_pose, whole: bool = False):
+    """Moments ``m``, ``mu`` (NaN when invalid), area and reason of the frames seen from the
+    camera poses ``T`` (n, 4, 4).
+
+    Each frame is drawn only where the pipeline's ROI hint (the silhouette's box grown by the
+    ROI margin) and its coverage ring read it (``Renderer.render(clip_margin=...)``); a frame
+    whose ROI cannot be trusted is drawn again whole from the same random numbers and processed
+    whole. ``whole=True`` draws and processes every frame whole.
+    """
+    from ..vision import Verdict
+
+    codes = {v: REASONS.index(v.value) for v in Verdict}
+    n = len(T)
+    m = np.full((n, ORDER + 1, ORDER + 1), np.nan)
+    mu = np.full_like(m, np.nan)
+    area = np.zeros(n)
+    reason = np.zeros(n, np.uint8)
+    frame = np.empty(renderer.shape, np.uint8)
+    Tt = None if np.array_equal(target_pose, DEFAULT_TARGET_POSE) else target_pose  # checked
+    clip = pipe.config.roi_margin_px + 4  # the ring lies at most 3 px beyond the ROI's mask
+    gen = renderer.rng.bit_generator
+    for i in range(n):
+        res = None
+        if not whole:
+            state = gen.state
+            img = renderer.render(camera_pose=T[i], target_pose=Tt, out=frame, clip_margin=clip)
+            res = pipe.process(img, hint=renderer.last_box, hint_only=True)
+            if res is None:
+                gen.state = state
+        if res is None:
+            img = renderer.render(camera_pose=T[i], target_pose=Tt, out=frame)
+            res = pipe.process(img, full_frame=True)
+        reason[i] = codes[res.reason]
+        area[i] = res.area_px
+        if res.valid:
+            m[i] = res.moments.m
+            mu[i] = res.moments.mu
+    return m, mu, area, reason
+
+
 def compute_chunk(cfg: GenerateConfig, k: int, *, reference: bool = False,
                   threads: int | None = None) -> dict[str, np.ndarray]:  # fmt: skip
     """The per-sample arrays of chunk ``k`` (deterministic in ``cfg.seed`` and ``k``).
 
     The exact path runs the compiled kernel (:mod:`.exact_kernel`, ``threads`` of this process,
     default all its CPUs); ``reference=True`` runs the numpy reference
-    (:meth:`PoseSampler.sample` and :func:`exact_samples`), equal to rounding.
+    (:meth:`PoseSampler.sample` and :func:`exact_samples`), equal to rounding. The rendered
+    path draws only near the target (:func:`_render_samples`); ``reference=True`` draws and
+    processes whole frames, with the same result (tested).
     """
     sampler, renderer, pipe = _tools(cfg)
     ss_pose, ss_render = np.random.SeedSequence(cfg.seed, spawn_key=(k,)).spawn(2)
@@ -457,25 +499,9 @@ def compute_chunk(cfg: GenerateConfig, k: int, *, reference: bool = False,
     if cfg.mode == "exact":
         out = exact_samples(sampler, T)
     else:
-        from ..vision import Verdict
-
-        codes = {v: REASONS.index(v.value) for v in Verdict}
         renderer.rng = np.random.default_rng(ss_render)
         pipe.reset()
-        m = np.full((n, ORDER + 1, ORDER + 1), np.nan)
-        mu = np.full_like(m, np.nan)
-        area = np.zeros(n)
-        reason = np.zeros(n, np.uint8)
-        frame = np.empty(renderer.shape, np.uint8)
-        Tt = sampler.target_pose
-        for i in range(n):
-            img = renderer.render(camera_pose=T[i], target_pose=Tt, out=frame, incremental=True)
-            res = pipe.process(img, hint=renderer.last_box)  # equal to the full frame's result
-            reason[i] = codes[res.reason]
-            area[i] = res.area_px
-            if res.valid:
-                m[i] = res.moments.m
-                mu[i] = res.moments.mu
+        m, mu, area, reason = _render_samples(renderer, pipe, T, sampler.target_pose, reference)
         Tct = sampler.camera_from_target(T)
         out = {
             "m": m,

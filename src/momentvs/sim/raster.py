@@ -424,6 +424,55 @@ def project(points, n, K, C, B, J, near, width, height, pad, uv, puv, fill, box)
 
 
 @_jit
+def convex_spans(puv, k, u0, v0, u1, v1, spans):
+    """The pixels of the box (u0, v0, u1, v1) whose centres lie in the convex polygon
+    ``puv[:k]``, row by row: ``spans[r] = (a, b)``, columns a .. b - 1 of row v0 + r (a = b:
+    none). Each centre is tested in frame coordinates, so any box gives the same pixels."""
+    for r in range(v1 - v0):
+        y = float(v0 + r)
+        lo, hi = math.inf, -math.inf
+        for i in range(k):
+            j = i + 1 if i + 1 < k else 0
+            ya, yb = puv[i, 1], puv[j, 1]
+            if (ya <= y < yb) or (yb <= y < ya):  # half-open: a vertex counts once
+                x = puv[i, 0] + (y - ya) * (puv[j, 0] - puv[i, 0]) / (yb - ya)
+                lo = min(lo, x)
+                hi = max(hi, x)
+        a, b = u0, u0
+        if hi >= lo:
+            a = min(max(math.ceil(lo), u0), u1)
+            b = max(min(math.floor(hi) + 1, u1), a)
+        spans[r, 0] = a
+        spans[r, 1] = b
+
+
+@_jit
+def fill_spans(spans, v0, c0, c1, c2, flat, words, width):
+    """The pixels of ``spans`` (rows from v0; :func:`convex_spans`) to the colour (c0, c1, c2)."""
+    p0, p1, p2 = _pattern(c0, c1, c2)
+    for r in range(spans.shape[0]):
+        row0 = (v0 + r) * width * 3
+        _fill(flat, words, row0 + 3 * spans[r, 0], row0 + 3 * spans[r, 1], c0, c1, c2, p0, p1, p2)
+
+
+@_jit
+def copy_spans(spans, v0, src, swords, flat, words, width):
+    """The pixels of ``spans`` (rows from v0) copied from ``src`` (the frame's layout)."""
+    for r in range(spans.shape[0]):
+        row0 = (v0 + r) * width * 3
+        _copy(flat, words, src, swords, row0 + 3 * spans[r, 0], row0 + 3 * spans[r, 1])
+
+
+@_jit
+def fill_rect(u0, v0, u1, v1, c0, c1, c2, flat, words, width):
+    """The box (u0, v0, u1, v1) of the flat frame (rows of ``width`` pixels) to one colour."""
+    p0, p1, p2 = _pattern(c0, c1, c2)
+    for v in range(v0, v1):
+        row0 = v * width * 3
+        _fill(flat, words, row0 + 3 * u0, row0 + 3 * u1, c0, c1, c2, p0, p1, p2)
+
+
+@_jit
 def box_inside(puv, k, box):
     """Whether the pixels of ``box`` (u0, v0, u1, v1) lie inside the convex polygon ``puv[:k]``
     (either orientation): all four corners of their union on the inner side of every edge."""

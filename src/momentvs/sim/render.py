@@ -58,6 +58,7 @@ DEFAULT_TARGET_POSE = pose_to_matrix(0.3075, 0.0, 0.0, 0.0, 0.0, 0.0)
 DESIRED_POSE_MM_DEG = (307.5, 0.0, 300.0, 180.0, 0.0, 0.0)
 DEFAULT_TABLE_COLOUR = (70, 72, 78)
 _NEAR = 1e-3  # metres: geometry closer to the camera plane than this is clipped / rejected
+_SHARES = np.arange(256)[:, None] / 255.0  # the colour map's coverage levels
 _EYE4 = np.eye(4)
 _EYE4.flags.writeable = False
 _TARGET = DEFAULT_TARGET_POSE.copy()  # a private copy: checked once, here
@@ -506,7 +507,7 @@ class Renderer:
             self._backgrounds = []
             for _ in range(4):
                 bg = base.copy()
-                self._add_noise(bg, 0, 0)
+                self._add_noise(bg, 0, 0, *self._noise_offset())
                 self._backgrounds.append(bg)
         else:
             self._noise_pos = None
@@ -515,6 +516,7 @@ class Renderer:
         self._raster = None  # the rasterizer's accumulator and flags (zero between frames)
         self._out_views = (None, None, None)
         self._uv = self._puv = self._fill = None  # the projection kernel's outputs
+        self._span_buf = None  # the plate's pixel spans, a row each
         self._plates = None  # realistic: the shaded, noisy plate over the frame (built lazily)
         self._dirty = None  # (buffer, background variant, box) the last frame drew into
         self.last_box = None  # the last frame's silhouette box: a hint for the pipeline's ROI
@@ -543,27 +545,37 @@ class Renderer:
             self._out_views = (out, flat, words)
         return flat, words
 
-    def _add_noise(self, region: np.ndarray, v0: int, u0: int) -> None:
-        """Add signed noise from the precomputed tile at a random offset, in place, saturated."""
+    def _noise_offset(self) -> list[int]:
+        """A random offset (dv, du) into the noise tiles."""
+        return self.rng.integers(0, self._noise_pos.shape[0] - self.shape[0], 2).tolist()
+
+    def _add_noise(self, region: np.ndarray, v0: int, u0: int, dv: int, du: int) -> None:
+        """Add the signed noise tile at offset (v0 + dv, u0 + du) to ``region``, saturated."""
         h, w = region.shape[:2]
-        pad = self._noise_pos.shape[0] - self.shape[0]
-        dv, du = (int(x) for x in self.rng.integers(0, pad, 2))
         sl = (slice(v0 + dv, v0 + dv + h), slice(u0 + du, u0 + du + w))
         cv2.add(region, self._noise_pos[sl], dst=region)
         cv2.subtract(region, self._noise_neg[sl], dst=region)
+
+    def _shade(self, out: np.ndarray, box) -> None:
+        """Lighting and fresh sensor noise (the tile at a random offset) on ``box`` of ``out``,
+        in place (saturated)."""
+        u0, v0, u1, v1 = box
+        region = out[v0:v1, u0:u1]
+        if self._gain is not None:
+            cv2.multiply(region, self._gain8[v0:v1, u0:u1], dst=region, scale=1.0 / 128.0)
+        if self._noise_pos is not None:
+            self._add_noise(region, v0, u0, *self._noise_offset())
 
     def _lut(self, colour_a, colour_b) -> np.ndarray:
         """Colour map (256, 1, 3): ``colour_a`` blended to ``colour_b`` at coverage k/255."""
         key = (colour_a, colour_b)
         lut = self._lut_cache.get(key)
         if lut is None:
-            k = np.arange(256)[:, None] / 255.0
-            a = np.asarray(colour_a, float)
-            b = np.asarray(colour_b, float)
-            lut = np.rint(a + k * (b - a)).clip(0, 255).astype(np.uint8).reshape(256, 1, 3)
-            if len(self._lut_cache) > 64:
+            a = np.array(colour_a, float)
+            lut = np.rint(_SHARES * (np.array(colour_b, float) - a) + a).astype(np.uint8)
+            if len(self._lut_cache) > 4096:  # colour jitter: a few thousand pairs
                 self._lut_cache.clear()
-            self._lut_cache[key] = lut
+            self._lut_cache[key] = lut = lut.reshape(256, 1, 3)
         return lut
 
     def _jitter(self) -> np.ndarray:
@@ -571,12 +583,9 @@ class Renderer:
         pr = self.profile
         if not (pr.jitter_m or pr.jitter_rad):
             return _EYE4
-        rvec = self.rng.normal(0, pr.jitter_rad, 3)
-        tvec = self.rng.normal(0, pr.jitter_m, 3)
-        J = np.eye(4)
-        J[:3, :3] = cv2.Rodrigues(rvec)[0]
-        J[:3, 3] = tvec
-        return J
+        rx, ry, rz = self.rng.normal(0, pr.jitter_rad, 3).tolist()
+        tvec = self.rng.normal(0, pr.jitter_m, 3).tolist()
+        return _rodrigues(rx, ry, rz, tvec)
 
     def render(
         self,
@@ -586,6 +595,7 @@ class Renderer:
         target_pose=None,
         out: np.ndarray | None = None,
         incremental: bool = False,
+        clip_margin: int | None = None,
     ) -> np.ndarray:
         """Render one RGB frame (H, W, 3) uint8.
 
@@ -594,7 +604,11 @@ class Renderer:
         default :data:`DEFAULT_TARGET_POSE`). ``out`` reuses a frame buffer. ``incremental``:
         ``out`` still holds this renderer's previous frame, unchanged, so only the region that
         frame drew (its plate's box) is reset to the background instead of the whole frame;
-        the result is the same frame (tested).
+        the result is the same frame (tested). ``clip_margin``: draw only the silhouette's box
+        grown by this many pixels (at least the blur's reach), where only that region will be
+        read (data sets, with the pipeline's ``hint``); its pixels are those of the full frame
+        (tested) and the rest of ``out`` is left as it was. ``last_clip`` is then that box, or
+        None when the frame was drawn whole because the region is not inside the plate.
 
         Raises InputError if the silhouette is behind the camera. The plate is clipped at the
         camera plane; a target outside the field of view gives a frame of plate and table.
@@ -617,15 +631,7 @@ class Renderer:
             raise InputError(f"out must be a uint8 array of shape {self.shape}")
         bgs = self._backgrounds
         self._variant = int(self.rng.integers(len(bgs))) if len(bgs) > 1 else 0
-        last = self._dirty
-        if incremental and last is not None and last[0] is out and last[1] == self._variant:
-            u0, v0, u1, v1 = last[2]
-            if u1 > u0 and v1 > v0:
-                np.copyto(out[v0:v1, u0:u1], bgs[self._variant][v0:v1, u0:u1])
-        else:
-            np.copyto(out, bgs[self._variant])
-        self._dirty = (out, self._variant, (0, 0, 0, 0))
-        self.last_box = None
+        self.last_box = self.last_clip = None
         blur_pad = math.ceil(3 * pr.blur_sigma) + 1 if pr.blur_sigma else 0
 
         # project with P = K [R | t]: the third coordinate is the depth
@@ -668,20 +674,37 @@ class Renderer:
             raise InputError(
                 "the target is behind the camera (or crosses its plane): cannot render"
             )
-        if len(puv):  # everything drawn below lies in the plate's box and the silhouette's
-            self._dirty = (out, self._variant, _union_box(pbox, tbox))
         self.last_box = tbox  # the silhouette's pixel box (u0, v0, u1, v1), clipped to the frame
         if pr.colour_jitter:
-            dc = self.rng.normal(0, pr.colour_jitter, 3)
-            colour = tuple(
-                int(c) for c in np.clip(np.rint(np.array(self.target.colour) + dc), 0, 255)
-            )
-            plate = np.clip(np.rint(np.array(self.target.plate_colour) + dc), 0, 255)
-            plate_colour = tuple(int(c) for c in plate)
+            dc = self.rng.normal(0, pr.colour_jitter, 3).tolist()
+            colour = _jittered(self.target.colour, dc)
+            plate_colour = _jittered(self.target.plate_colour, dc)
         else:
             colour, plate_colour = self.target.colour, self.target.plate_colour
+        drawn = len(puv) >= 3 and pbox[2] > pbox[0] and pbox[3] > pbox[1]
+        if clip_margin is not None and fast and drawn and not far and _nonempty(tbox):
+            g = max(int(clip_margin), blur_pad)
+            clip = (max(tbox[0] - g, 0), max(tbox[1] - g, 0), min(tbox[2] + g, w),
+                    min(tbox[3] + g, h))  # fmt: skip
+            self._dirty = None  # out no longer holds a whole frame
+            self.last_clip = clip
+            if self._plate_convex and kern.box_inside(puv, len(puv), np.array(clip)):
+                self._render_region(out, kern, uv, tbox, clip, blur_pad, colour, plate_colour)
+            else:
+                self._render_clipped(out, kern, uv, puv, pbox, tbox, clip, blur_pad, colour,
+                                     plate_colour)  # fmt: skip
+            return out
+        last = self._dirty
+        if incremental and last is not None and last[0] is out and last[1] == self._variant:
+            u0, v0, u1, v1 = last[2]
+            if u1 > u0 and v1 > v0:
+                np.copyto(out[v0:v1, u0:u1], bgs[self._variant][v0:v1, u0:u1])
+        else:
+            np.copyto(out, bgs[self._variant])
+        # everything drawn below lies in the plate's box and the silhouette's
+        self._dirty = (out, self._variant, _union_box(pbox, tbox) if len(puv) else (0, 0, 0, 0))
         # a plane has two sides: a target seen from below the table is drawn as well
-        if len(puv) < 3 or pbox[2] <= pbox[0] or pbox[3] <= pbox[1]:
+        if not drawn:
             return out
         if fast and self._realistic and self._plate_convex and tbox[2] > tbox[0]:
             g = blur_pad + _DETAIL_PX
@@ -689,18 +712,20 @@ class Renderer:
                 max(tbox[0] - g, 0), max(tbox[1] - g, 0), min(tbox[2] + g, w), min(tbox[3] + g, h)
             )  # fmt: skip
             if kern.box_inside(puv, len(puv), np.array(detail)):
-                self._render_detail(out, kern, uv, puv, pbox, tbox, detail, blur_pad, colour)
+                self._render_detail(out, kern, uv, puv, pbox, tbox, detail, blur_pad, colour,
+                                    plate_colour)  # fmt: skip
                 return out
-        # plate: OpenCV's polygon fill (its edge is not measured; anti-aliased when realistic)
-        if far:
+        # plate: the pixels whose centres it covers (a convex plate; its edge is not measured)
+        if self._plate_convex:
+            self._fill_plate(out, kern if fast else None, puv, pbox, plate_colour)
+        # other plates: OpenCV's polygon fill (anti-aliased when realistic)
+        elif far:
             guard = 4.0 * max(w, h)
             puv_fill = _clip_box(puv, -guard, guard)
             fill_pts = np.rint(puv_fill * 4).astype(np.int32) if len(puv_fill) >= 3 else None
-        elif fast:
-            fill_pts = self._fill[: len(puv)]
         else:
             fill_pts = np.rint(puv * 4).astype(np.int32)
-        if fill_pts is not None:
+        if not self._plate_convex and fill_pts is not None:
             line = cv2.LINE_AA if self._realistic else cv2.LINE_8
             cv2.fillPoly(out, [fill_pts], plate_colour, line, shift=2)
         # silhouette: exact coverage, blended linearly between plate and silhouette colours
@@ -731,39 +756,77 @@ class Renderer:
                 if pr.noise_sigma:  # fixed, distinct offsets into the noise tile
                     pad = self._noise_pos.shape[0] - h
                     dv, du = (17 * i + 5) % pad, (29 * i + 11) % pad
-                    cv2.add(img, self._noise_pos[dv : dv + h, du : du + w], dst=img)
-                    cv2.subtract(img, self._noise_neg[dv : dv + h, du : du + w], dst=img)
+                    self._add_noise(img, 0, 0, dv, du)
                 flat = img.reshape(-1)
                 flats.append(flat)
                 words.append(flat[: flat.size // 8 * 8].view(np.uint64))
             self._plates = (flats, words)
         return self._plates
 
-    def _render_detail(self, out, kern, uv, puv, pbox, tbox, detail, pad, colour) -> None:
-        """Realistic frame, rendering only what matters: the plate is pasted (anti-aliased, by
-        exact coverage) from a cached shaded, noisy plate image; the region ``detail`` around
+    def _render_detail(self, out, kern, uv, puv, pbox, tbox, detail, pad, colour,
+                       plate_colour) -> None:  # fmt: skip
+        """Realistic frame, rendering only what matters: the plate is copied from a cached
+        shaded, noisy plate image (the pixels whose centres it covers); the region ``detail`` around
         the silhouette, which lies inside the plate, is drawn afresh as the whole plate was:
         uniform plate, silhouette, blur, lighting and new sensor noise."""
         flats, words = self._plate_images()
         i = self._variant
-        bufs = self._raster_buffers()
-        views = self._views(out)
-        kern.paste(puv, *pbox, *bufs, flats[i], words[i], *views)
-        plate_colour = self.target.plate_colour
-        u0, v0, u1, v1 = detail
-        cv2.rectangle(out, (u0, v0), (u1 - 1, v1 - 1), plate_colour, cv2.FILLED)
-        kern.draw(uv, *tbox, *bufs, self._lut(plate_colour, colour)[:, 0], *views)
+        self._fill_plate(out, kern, puv, pbox, None, src=(flats[i], words[i]))
+        self._render_region(out, kern, uv, tbox, detail, pad, colour, plate_colour)
+
+    def _render_region(self, out, kern, uv, tbox, region, pad, colour, plate_colour) -> None:
+        """The box ``region``, which lies inside the plate and holds the silhouette's box
+        ``tbox`` grown by ``pad``, drawn as the whole frame draws it: uniform plate,
+        silhouette, and when realistic blur, lighting and sensor noise."""
+        kern.fill_rect(*region, *plate_colour, *self._views(out), self.shape[1])
+        lut = self._lut(plate_colour, colour)[:, 0]
+        kern.draw(uv, *tbox, *self._raster_buffers(), lut, *self._views(out))
         pr = self.profile
         if pr.blur_sigma:
             a0, b0 = max(tbox[0] - pad, 0), max(tbox[1] - pad, 0)
             a1, b1 = min(tbox[2] + pad, out.shape[1]), min(tbox[3] + pad, out.shape[0])
-            region = out[b0:b1, a0:a1]
-            cv2.GaussianBlur(region, (0, 0), pr.blur_sigma, dst=region)
-        region = out[v0:v1, u0:u1]
-        if self._gain is not None:
-            cv2.multiply(region, self._gain8[v0:v1, u0:u1], dst=region, scale=1.0 / 128.0)
-        if self._noise_pos is not None:
-            self._add_noise(region, v0, u0)
+            near = out[b0:b1, a0:a1]
+            cv2.GaussianBlur(near, (0, 0), pr.blur_sigma, dst=near)
+        if self._realistic:
+            self._shade(out, region)
+
+    def _render_clipped(self, out, kern, uv, puv, pbox, tbox, clip, pad, colour, plate_colour):
+        """The box ``clip`` drawn as the whole frame draws it where the box crosses the plate's
+        edge: background, plate, silhouette, degradation."""
+        u0, v0, u1, v1 = clip
+        np.copyto(out[v0:v1, u0:u1], self._backgrounds[self._variant][v0:v1, u0:u1])
+        box = (max(pbox[0], u0), max(pbox[1], v0), min(pbox[2], u1), min(pbox[3], v1))
+        self._fill_plate(out, kern, puv, box, plate_colour)
+        lut = self._lut(plate_colour, colour)[:, 0]
+        kern.draw(uv, *tbox, *self._raster_buffers(), lut, *self._views(out))
+        if self._realistic:
+            self._degrade(out, box, tbox, pad)
+
+    def _spans(self, kern, puv, box) -> np.ndarray:
+        """:func:`momentvs.sim.raster.convex_spans` of the plate ``puv`` on ``box`` (numpy
+        where ``kern`` is None)."""
+        u0, v0, u1, v1 = box
+        if kern is None:
+            return _convex_spans(puv, box)
+        if self._span_buf is None:
+            self._span_buf = np.empty((self.shape[0], 2), np.int64)
+        spans = self._span_buf[: max(v1 - v0, 0)]
+        kern.convex_spans(puv, len(puv), u0, v0, u1, v1, spans)
+        return spans
+
+    def _fill_plate(self, out, kern, puv, box, colour, src=None) -> None:
+        """The pixels of ``box`` whose centres the convex plate ``puv`` covers, set to
+        ``colour`` or copied from the frame-sized image ``src`` (flat, words)."""
+        if not _nonempty(box):
+            return
+        spans = self._spans(kern, puv, box)
+        if kern is None:
+            for r, (a, b) in enumerate(spans.tolist()):
+                out[box[1] + r, a:b] = colour
+        elif src is None:
+            kern.fill_spans(spans, box[1], *colour, *self._views(out), self.shape[1])
+        else:
+            kern.copy_spans(spans, box[1], *src, *self._views(out), self.shape[1])
 
     def _degrade(self, out: np.ndarray, box, detail, pad: int) -> None:
         """Blur, lighting and sensor noise on the redrawn region ``box`` (the rest is cached).
@@ -779,18 +842,57 @@ class Renderer:
             a1, b1 = min(detail[2] + pad, w), min(detail[3] + pad, h)
             region = out[b0:b1, a0:a1]
             cv2.GaussianBlur(region, (0, 0), pr.blur_sigma, dst=region)
-        u0, v0, u1, v1 = box
-        region = out[v0:v1, u0:u1]
-        if self._gain is not None:
-            cv2.multiply(region, self._gain8[v0:v1, u0:u1], dst=region, scale=1.0 / 128.0)
-        if self._noise_pos is not None:
-            self._add_noise(region, v0, u0)
+        self._shade(out, box)
 
     def render_pose_mm_deg(self, x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg, **kw) -> np.ndarray:
         """Render with the camera at a thesis-style pose (mm, degrees) in the base frame."""
         return self.render(
             camera_pose=pose_from_thesis(x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg), **kw
         )
+
+
+def _rodrigues(rx: float, ry: float, rz: float, t) -> np.ndarray:
+    """The rigid transform of rotation vector (rx, ry, rz) and translation ``t`` (Rodrigues:
+    ``R = cos(a) I + (1 - cos(a)) k k^T + sin(a) [k]_x``), in plain floats."""
+    a = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if a < 1e-300:
+        return np.array([[1.0, 0, 0, t[0]], [0, 1.0, 0, t[1]], [0, 0, 1.0, t[2]], [0, 0, 0, 1.0]])
+    x, y, z = rx / a, ry / a, rz / a
+    c, s = math.cos(a), math.sin(a)
+    d = 1.0 - c
+    return np.array([
+        [c + d * x * x, d * x * y - s * z, d * x * z + s * y, t[0]],
+        [d * x * y + s * z, c + d * y * y, d * y * z - s * x, t[1]],
+        [d * x * z - s * y, d * y * z + s * x, c + d * z * z, t[2]],
+        [0.0, 0.0, 0.0, 1.0],
+    ])  # fmt: skip
+
+
+def _convex_spans(puv: np.ndarray, box) -> np.ndarray:
+    """numpy :func:`momentvs.sim.raster.convex_spans`: per row of ``box``, the columns
+    [a, b) whose pixel centres lie in the convex polygon ``puv``."""
+    u0, v0, u1, v1 = box
+    y = np.arange(v0, v1, dtype=float)[:, None]
+    a, b = puv, np.roll(puv, -1, axis=0)
+    cross = ((a[:, 1] <= y) & (y < b[:, 1])) | ((b[:, 1] <= y) & (y < a[:, 1]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    lo = np.where(cross, x, np.inf).min(axis=1)
+    hi = np.where(cross, x, -np.inf).max(axis=1)
+    some = hi >= lo
+    s0 = np.where(some, np.clip(np.ceil(np.where(some, lo, 0)), u0, u1), u0).astype(np.int64)
+    s1 = np.where(some, np.clip(np.floor(np.where(some, hi, 0)) + 1, u0, u1), u0).astype(np.int64)
+    return np.stack([s0, np.maximum(s1, s0)], axis=1)
+
+
+def _nonempty(box) -> bool:
+    return box[2] > box[0] and box[3] > box[1]
+
+
+def _jittered(colour, dc) -> tuple[int, int, int]:
+    """``clip(rint(colour + dc), 0, 255)`` per channel (Python's round also rounds half to
+    even), in plain floats: three channels are too few for numpy to pay off."""
+    return tuple(min(max(round(c + d), 0), 255) for c, d in zip(colour, dc, strict=True))
 
 
 def _union_box(a, b) -> tuple[int, int, int, int]:
