@@ -5,7 +5,6 @@ import pytest
 
 from momentvs.learn.dataset import GenerateConfig, compute_chunk
 
-
 CASES = [("clean", "binary"), ("realistic", "binary"), ("realistic", "coverage")]
 
 
