@@ -2,7 +2,9 @@
 
 Measured for the shipped model (or ``model`` given): the network alone on one view's moments
 (inputs + forward pass, numpy), and the servo feature set's ``measure`` (network + PBVS error
-and interaction matrix), the per-frame cost the servo loop pays on top of the image pipeline.
+and interaction matrix), the per-frame cost the servo loop pays on top of the image pipeline;
+and the refinement with the exact moment model (:mod:`momentvs.learn.dnn_refine`, used by
+``evaluate dnn``, not by the servo loop) per sample in a batch of 10,000 and for one view.
 """
 
 from __future__ import annotations
@@ -41,11 +43,21 @@ def main(model=None, n: int = 2000) -> dict:
         "predict_us": _per_call_us(lambda: mdl.predict_moments(view.moments), n),
         "feature_set_measure_us": _per_call_us(lambda: fs.measure(view.moments, ref), n),
     }
+    if mdl.refiner is not None:
+        m, mu = view.moments.m[None], view.moments.mu[None]
+        p = mdl.predict(m, mu)
+        out["refine_one_us"] = _per_call_us(lambda: mdl.refiner.refine(p, m, mu), n // 20)
+        mb, mub, pb = (np.repeat(a, 10000, axis=0) for a in (m, mu, p))
+        out["refine_batch_us"] = _per_call_us(lambda: mdl.refiner.refine(pb, mb, mub), 1) / 1e4
     print(f"model {mdl.path} ({mdl.config.inputs}, shared {mdl.config.shared}, "
           f"trans {mdl.config.trans}, rot {mdl.config.rot})")  # fmt: skip
     print(f"predict one view (inputs + forward):  {out['predict_us']:.1f} us")
     print(f"dnn feature set measure (s, L):       {out['feature_set_measure_us']:.1f} us "
           f"(target <= 200 us)")  # fmt: skip
+    if "refine_one_us" in out:
+        print(f"refinement ({mdl.refiner.iterations} Gauss-Newton steps): "
+              f"{out['refine_batch_us']:.1f} us a sample in a batch, "
+              f"{out['refine_one_us']:.0f} us for one view")  # fmt: skip
     return out
 
 

@@ -19,7 +19,7 @@ from .cli_common import sub_app
 from .errors import InputError
 
 __all__ = ["evaluate_app", "evaluate_dnn_command", "train_app", "train_dnn_command",
-           "tune_dnn_command"]  # fmt: skip
+           "train_dnn_refine_command", "tune_dnn_command"]  # fmt: skip
 
 train_app = sub_app("Train learned features (the DNN pose features of thesis ch. 5).")
 evaluate_app = sub_app("Evaluate learned features on a test set (thesis Tables 5.5-5.9).")
@@ -105,6 +105,9 @@ def evaluate_dnn_command(
     data: Path = typer.Option(..., "--data", help="Test data set (.npz)."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     plot: Path = typer.Option(None, "--plot", help="Write actual-vs-predicted PNG here."),
+    no_refine: bool = typer.Option(
+        False, "--no-refine", help="The network alone, without the model's refinement."
+    ),
 ) -> None:
     """MAE, scaled MAE (Tables 5.5-5.9) and the interaction matrix of eq. 5.6."""
     from .learn.dataset import load_dataset
@@ -118,7 +121,7 @@ def evaluate_dnn_command(
 
     try:
         mdl = load_model(model)
-        res = evaluate_model(mdl, load_dataset(data))
+        res = evaluate_model(mdl, load_dataset(data), refine=not no_refine)
         if plot is not None:
             plot_actual_vs_predicted(res["_actual"], res["_pred"], plot)
     except InputError as exc:
@@ -134,6 +137,34 @@ def evaluate_dnn_command(
         typer.echo(line)
     if plot is not None:
         typer.echo(f"wrote {plot}")
+
+
+@train_app.command("dnn-refine")
+def train_dnn_refine_command(
+    model: Path = typer.Argument(None, help="Model folder (default: the shipped model)."),
+    data: Path = typer.Option(
+        ..., "--data", help="Realistic-profile data set (.npz) the network was not trained on."
+    ),
+    n: int = typer.Option(30000, "--n", help="Samples to use (a random subset)."),
+    iterations: int = typer.Option(2, "--iterations", help="Gauss-Newton steps."),
+) -> None:
+    """Fit the refinement of a model's poses with the exact moment model (refine.json)."""
+    from .learn.dataset import load_dataset
+    from .learn.dnn_eval import evaluate_model
+    from .learn.dnn_model import load_model
+    from .learn.dnn_refine import fit_refiner
+
+    try:
+        mdl = load_model(model)
+        ds = load_dataset(data)
+        mdl.refiner = fit_refiner(mdl, ds, n=n, iterations=iterations)
+        path = mdl.refiner.save(mdl.path)
+        res = evaluate_model(mdl, ds)
+    except InputError as exc:
+        _fail(exc)
+    typer.echo(f"wrote {path}; on {data} (its fitting data): average scaled MAE "
+               f"{res['network']['average_scaled_mae']:.3e} (network) -> "
+               f"{res['average_scaled_mae']:.3e} (refined)")  # fmt: skip
 
 
 def tune_dnn_command(

@@ -104,12 +104,14 @@ def thesis_reference(path=None) -> dict | None:
             "eq_5_6": d.get("eq_5_6_dnn_interaction_matrix")}  # fmt: skip
 
 
-def evaluate_model(model, ds) -> dict:
+def evaluate_model(model, ds, refine: bool = True) -> dict:
     """The evaluation of ``model`` on data set ``ds`` (valid samples only); see module doc.
 
     Returns the :func:`mae_tables` dict plus ``interaction_matrix`` (eq. 5.6, 6x6 lists),
-    ``interaction_matrix_joint`` and ``n_dropped``; ``_actual`` and ``_pred`` hold the arrays
-    (dropped by the CLI's JSON).
+    ``interaction_matrix_joint``, ``n_dropped`` and ``refined`` (whether the poses were refined
+    with the model's exact moment model, :mod:`.dnn_refine`; then ``network`` holds the
+    network's own :func:`mae_tables`); ``_actual`` and ``_pred`` hold the arrays (dropped by
+    the CLI's JSON).
     """
     model.check_dataset(ds)
     X = input_matrix(ds["m"], ds["mu"], model.input_names)
@@ -118,7 +120,14 @@ def evaluate_model(model, ds) -> dict:
         raise InputError(f"{ds.path}: fewer than 2 valid samples to evaluate")
     actual = np.asarray(ds["pose"], float)[ok]
     pred = model.predict_inputs(X[ok])
+    refined = refine and model.refiner is not None
+    network = mae_tables(actual, pred)
+    if refined:
+        pred = model.refiner.refine(pred, ds["m"][ok], ds["mu"][ok])
     out = mae_tables(actual, pred)
+    out["refined"] = refined
+    if refined:
+        out["network"] = network
     out["n_dropped"] = int((~ok).sum())
     out["interaction_matrix"] = interaction_slopes(actual, pred).tolist()
     out["interaction_matrix_joint"] = joint_interaction(actual, pred).tolist()
@@ -172,6 +181,11 @@ def report_lines(res: dict, thesis: dict | None = None) -> list[str]:
                  f"rotation {am['rotation_deg']:.3f} deg (thesis 1.37)")  # fmt: skip
     lines.append(f"average scaled MAE: {_sci(res['average_scaled_mae'])} "
                  f"(thesis {_sci(t59.get('average_scaled_mae'))})")  # fmt: skip
+    if res.get("refined"):
+        net = res["network"]
+        each = ", ".join(f"{k} {net['mae'][k]:.3f}" for k in POSE_NAMES)
+        lines.append(f"refined with the exact moment model; the network alone: average "
+                     f"scaled MAE {_sci(net['average_scaled_mae'])} ({each})")  # fmt: skip
     eq56 = (thesis or {}).get("eq_5_6")
     lines.append("interaction matrix, eq. 5.6 (pairwise slopes)" +
                  ("   |   thesis eq. 5.6" if eq56 else ""))  # fmt: skip

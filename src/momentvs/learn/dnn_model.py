@@ -206,6 +206,7 @@ class DNNModel:
     weights: dict[str, np.ndarray]
     meta: dict = field(default_factory=dict)
     path: str = "<memory>"
+    refiner: object = None  # a :class:`~.dnn_refine.Refiner` (``refine.json``) or None
 
     def __post_init__(self):
         cfg = self.config
@@ -270,9 +271,14 @@ class DNNModel:
         y = self.forward_normalized((X - self.x_mean) * self._inv_x_std)
         return pose_from_output(y * self.y_std + self.y_mean, self.config.rotation)
 
-    def predict(self, m, mu) -> np.ndarray:
-        """Poses (N, 6) from raw and central moments (N, n, n) (normalized image coords)."""
-        return self.predict_inputs(input_matrix(m, mu, self.input_names))
+    def predict(self, m, mu, refine: bool = False) -> np.ndarray:
+        """Poses (N, 6) from raw and central moments (N, n, n) (normalized image coords);
+        ``refine``: then refined with the exact moment model (:mod:`.dnn_refine`), where the
+        model has a refinement."""
+        pose = self.predict_inputs(input_matrix(m, mu, self.input_names))
+        if refine and self.refiner is not None:
+            pose = self.refiner.refine(pose, m, mu)
+        return pose
 
     def predict_moments(self, moments) -> np.ndarray:
         """Pose (6,) of one view's :class:`~momentvs.moments.Moments` (the servo loop's)."""
@@ -378,4 +384,7 @@ def load_model(path=None) -> DNNModel:
     except (KeyError, TypeError, ValueError):
         raise InputError(f"{cfg_path}: missing or bad normalization") from None
     meta = {k: v for k, v in doc.items() if k not in _META_SKIP}
-    return DNNModel(cfg, **stats, weights=weights, meta=meta, path=str(folder))
+    from .dnn_refine import load_refiner
+
+    return DNNModel(cfg, **stats, weights=weights, meta=meta, path=str(folder),
+                    refiner=load_refiner(folder))  # fmt: skip
