@@ -219,6 +219,24 @@ def test_compiled_exact_fields_of_given_poses_and_threads(sampler):
         exact_fields(sampler, T, MIN_AREA_PX)
 
 
+def test_sampled_fields_equal_the_fields_of_the_sampled_poses(sampler):
+    from momentvs.learn.dataset import MIN_AREA_PX
+    from momentvs.learn.exact_kernel import empty_outputs, exact_fields, sample_exact
+
+    for seed, n, threads in [(1, 9000, 1), (2, 4100, 2), (3, 31, 2), (4, 0, 1)]:
+        T, fields, rejected = sample_exact(sampler, n, np.random.default_rng(seed), MIN_AREA_PX,
+                                           threads=threads)  # fmt: skip
+        T_ref, rejected_ref = sampler.sample(n, np.random.default_rng(seed))
+        assert rejected == rejected_ref and (n < 4096 or rejected > 0)
+        np.testing.assert_allclose(T, T_ref, rtol=0, atol=1e-14)
+        again = exact_fields(sampler, T, MIN_AREA_PX, threads=1)
+        assert all(np.array_equal(fields[k], again[k]) for k in again)  # bit for bit
+        assert not np.any(fields["reason"] == 3)
+    buf = empty_outputs(777)
+    T, fields, _ = sample_exact(sampler, 777, np.random.default_rng(5), MIN_AREA_PX, out=buf)
+    assert T is buf["camera_pose"] and fields["m"] is buf["m"]
+
+
 def test_importing_momentvs_does_not_import_numba():
     import subprocess
     import sys
@@ -236,12 +254,14 @@ def test_determinism_across_workers_exact_and_render(tmp_path):
     da, db = load_dataset(a), load_dataset(b)
     for k in ("camera_pose", "m", "mu", "plane", "pose", "reason"):
         assert np.array_equal(da[k], db[k], equal_nan=True), k
+    assert a.read_bytes() == b.read_bytes()  # the same file, byte for byte
     c, d = tmp_path / "c.npz", tmp_path / "d.npz"
     generate(c, 24, seed=5, mode="render", profile="realistic", chunk_size=8, workers=1)
     generate(d, 24, seed=5, mode="render", profile="realistic", chunk_size=8, workers=2)
     dc, dd = load_dataset(c), load_dataset(d)
     for k in ("camera_pose", "m", "mu", "area_px", "reason"):
         assert np.array_equal(dc[k], dd[k], equal_nan=True), k
+    assert c.read_bytes() == d.read_bytes()
     e = tmp_path / "e.npz"
     generate(e, 2500, seed=6, mode="exact", chunk_size=500)
     assert not np.array_equal(load_dataset(e)["camera_pose"], da["camera_pose"])
@@ -254,19 +274,109 @@ def test_resume_after_interruption_and_partial_chunk(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         generate(out, 2000, seed=9, mode="exact", chunk_size=400, stop_after_chunks=2)
     parts = tmp_path / "out.npz.parts"
-    assert not out.exists() and len(list(parts.glob("chunk-*.npz"))) == 2
-    # a chunk cut short by the interruption: truncated on disk
-    p = parts / "chunk-000001.npz"
-    p.write_bytes(p.read_bytes()[:500])
+    journal = (parts / "journal.jsonl").read_text().splitlines()
+    assert not out.exists() and len(journal) == 1 + 2  # the layout, then the chunks done
+    # chunk 1's rows damaged (as by a crash before they reached the disk), a line cut short
+    with open(parts / "data.npz.partial", "r+b") as fh:
+        fh.seek(_layout_offset(2000, "m", 400 + 7))
+        fh.write(b"\0" * 64)
+    with open(parts / "journal.jsonl", "a") as fh:
+        fh.write("[3, [1, 2")
     with pytest.raises(InputError, match="--resume"):
         generate(out, 2000, seed=9, mode="exact", chunk_size=400)
     with pytest.raises(InputError, match="seed"):
         generate(out, 2000, seed=10, mode="exact", chunk_size=400, resume=True)
     s = generate(out, 2000, seed=9, mode="exact", chunk_size=400, resume=True)
     assert s.chunks_reused == 1 and s.chunks_done == 4 and not parts.exists()
-    a, b = load_dataset(ref), load_dataset(out)
-    for k in ("camera_pose", "m", "mu", "plane", "pose", "area_px", "valid", "reason"):
-        assert np.array_equal(a[k], b[k]), k
+    reasons = np.bincount(load_dataset(ref)["reason"], minlength=len(s.counts))
+    assert list(s.counts.values()) == reasons.tolist()  # the reused chunk's counts included
+    assert out.read_bytes() == ref.read_bytes()  # as if never interrupted
+
+
+def _layout_offset(n, name, row):
+    from momentvs.learn.dataset import _COLUMNS
+    from momentvs.learn.npz_writer import NpzLayout
+
+    return NpzLayout(_COLUMNS, n).offset(name, row)
+
+
+def test_interrupted_thread_pool_records_its_finished_chunks(tmp_path):
+    out = tmp_path / "out.npz"
+    with pytest.raises(KeyboardInterrupt):
+        generate(out, 4000, seed=2, mode="exact", chunk_size=500, workers=2, stop_after_chunks=1)
+    lines = (tmp_path / "out.npz.parts" / "journal.jsonl").read_text().splitlines()
+    ks = [json.loads(line)[0] for line in lines[1:]]
+    assert len(ks) == len(set(ks)) >= 1
+    s = generate(out, 4000, seed=2, mode="exact", chunk_size=500, workers=2, resume=True)
+    assert s.chunks_reused == len(ks) and s.chunks_done == 8 - len(ks)
+    ref = tmp_path / "ref.npz"
+    generate(ref, 4000, seed=2, mode="exact", chunk_size=500)
+    assert out.read_bytes() == ref.read_bytes()
+
+
+def test_generated_file_is_a_zip64_npz_with_good_crcs(exact_file):
+    import struct
+
+    from momentvs.learn.dataset import _COLUMNS
+
+    with zipfile.ZipFile(exact_file) as zf:
+        assert zf.testzip() is None  # every member's CRC-32 checks
+        infos = zf.infolist()
+        for info in infos:  # zip64 extra of the central directory: sizes and offset
+            tag, size, usize, csize, offset = struct.unpack("<HHQQQ", info.extra)
+            assert (tag, size, usize, csize) == (1, 24, info.file_size, info.compress_size)
+            assert offset == info.header_offset and info.compress_type == zipfile.ZIP_STORED
+        names = [i.filename for i in infos]
+        assert names[: len(_COLUMNS)] == [f"{k}.npy" for k in _COLUMNS]
+        m = zf.getinfo("m.npy")
+        assert m.file_size > 3000 * 36 * 8 and m.file_size - 3000 * 36 * 8 <= 128  # + npy header
+    raw = exact_file.read_bytes()
+    assert raw[-22 - 20 - 56 : -22 - 20 - 52] == b"PK\x06\x06"  # zip64 end record, locator
+    assert raw[-22 - 20 : -22 - 16] == b"PK\x06\x07"
+    with np.load(exact_file, allow_pickle=False) as z:
+        assert z["m"].shape == (3000, 6, 6) and z["reason"].dtype == np.uint8
+
+
+def test_zip64_records_place_members_beyond_4_gib(tmp_path):
+    import os
+
+    from momentvs.learn.dataset import _COLUMNS
+    from momentvs.learn.npz_writer import NpzLayout
+
+    n = 6_000_000  # 4.4 GiB of rows, left as a hole in a sparse file
+    layout = NpzLayout(_COLUMNS, n)
+    p = tmp_path / "big.npz"
+    fd = os.open(p, os.O_RDWR | os.O_CREAT)
+    try:
+        os.ftruncate(fd, layout.size)
+        rows = {k: [(0, n * layout.row_bytes(k))] for k in _COLUMNS}
+        layout.finish(fd, rows, {"format": np.array("x")})
+    finally:
+        os.close(fd)
+    with zipfile.ZipFile(p) as zf:
+        info = zf.getinfo("reason.npy")
+        assert info.header_offset == layout.starts["reason"] > 2**32
+        assert info.file_size == n + len(layout.headers["reason"])
+        with zf.open("reason.npy") as f:
+            assert f.read(6) == b"\x93NUMPY"
+        assert zf.read("format.npy").startswith(b"\x93NUMPY")
+
+
+def test_crc32_combine_equals_the_crc_of_the_concatenation():
+    import zlib
+
+    from momentvs.learn.npz_writer import crc32_combine
+
+    rng = np.random.default_rng(0)
+    for la, lb in [(0, 0), (0, 9), (9, 0), (1, 1), (1000, 4097), (65536, 3)]:
+        a, b = rng.bytes(la), rng.bytes(lb)
+        assert crc32_combine(zlib.crc32(a), zlib.crc32(b), lb) == zlib.crc32(a + b)
+    # beyond 4 GiB: combining is associative
+    x, y, z, ly, lz = 0x1234, 0xBEEF, 0xC0FFEE, 5 * 2**32 + 7, 2**33 + 1
+    left = crc32_combine(crc32_combine(x, y, ly), z, lz)
+    assert left == crc32_combine(x, crc32_combine(y, z, lz), ly + lz)
+    with pytest.raises(InputError, match="length"):
+        crc32_combine(1, 2, -1)
 
 
 def test_file_size_per_sample_below_the_thesis(exact_file):

@@ -29,10 +29,14 @@ Metadata, 0-d arrays: ``format``, ``schema_version``, ``software_version``, ``so
 
 Generation is chunked: chunk ``k`` of ``chunk_size`` samples draws its poses and its renderer
 noise from ``SeedSequence(seed, spawn_key=(k,))``, so the result depends on the seed (and the
-chunk size) only, not on ``--workers``. Each finished chunk is written atomically to
-``OUT.parts/`` next to a manifest of the settings; ``resume=True`` skips the chunks already
-there (an unreadable one is recomputed) and the parts are finally streamed into ``OUT`` (its
-arrays are written chunk by chunk, never held in memory together) and removed.
+chunk size) only, not on ``--workers``: the file is the same, byte for byte. The file is
+written in place (:mod:`.npz_writer`): every per-sample member's size is known up front, so
+``OUT.parts/data.npz.partial`` is laid out at once and each worker writes its chunk's rows at
+their offsets (never the whole data set in memory), then ``OUT.parts/journal.jsonl`` records
+the chunk with the CRC-32 of its rows and its counts. ``OUT.parts/`` also holds a manifest of
+the settings; ``resume=True`` refuses other settings, keeps the recorded chunks whose rows
+still have their CRCs and recomputes the others. At the end the zip records (zip64) are
+written and the file is renamed to ``OUT``, so ``OUT`` appears whole or not at all.
 
 Invalid samples (rendered path) keep their pose, plane and reason; their moments are NaN.
 In the realistic profile the renderer perturbs each pose slightly (robot inaccuracy); the
@@ -41,13 +45,17 @@ stored ``camera_pose`` is the commanded one, as a robot's reading would be.
 
 from __future__ import annotations
 
+import errno
+import functools
 import json
 import multiprocessing as mp
 import os
+import queue
 import shutil
 import threading
 import zipfile
-from collections.abc import Callable, Iterable
+import zlib
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,6 +69,7 @@ from ..geometry import pose_to_thesis
 from ..moments import polygon_moments
 from ..sim.render import DEFAULT_TARGET_POSE, PROFILES
 from ..sim.targets import Target, load_target
+from .npz_writer import NpzLayout, pread_crc32, pwrite_all
 from .sampler import MARGIN_PX, PoseSampler, outline_in_camera
 
 __all__ = [
@@ -174,38 +183,15 @@ def _meta_arrays(meta: dict) -> dict[str, np.ndarray]:
     return out
 
 
-def _npy_header(arr_dtype: np.dtype, shape: tuple) -> dict:
-    return {
-        "descr": np.lib.format.dtype_to_descr(np.dtype(arr_dtype)),
-        "fortran_order": False,
-        "shape": tuple(int(s) for s in shape),
-    }
-
-
-def _write_npz_stream(
-    path: Path,
-    fields: dict[str, Callable[[], Iterable[np.ndarray]] | np.ndarray],
-    shapes: dict[str, tuple] | None = None,
-    dtypes: dict[str, np.dtype] | None = None,
-) -> None:
-    """Write an uncompressed .npz whose arrays may come as a stream of row blocks.
-
-    ``fields[name]`` is an array, or a callable returning an iterable of blocks to be
-    concatenated along axis 0 (then ``shapes[name]`` and ``dtypes[name]`` give the total).
-    Written to a temporary name and renamed, so a reader never sees a partial file.
-    """
+def _write_npz(path: Path, fields: dict[str, np.ndarray]) -> None:
+    """Write an uncompressed .npz of the arrays ``fields``, to a temporary name then renamed,
+    so a reader never sees a partial file."""
     tmp = path.with_name(path.name + ".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
         for name, value in fields.items():
             with zf.open(f"{name}.npy", "w", force_zip64=True) as fp:
-                if isinstance(value, np.ndarray):
-                    arr = value if value.ndim == 0 else np.ascontiguousarray(value)
-                    np.lib.format.write_array(fp, arr, allow_pickle=False)
-                    continue
-                np.lib.format.write_array_header_1_0(fp, _npy_header(dtypes[name], shapes[name]))
-                for block in value():
-                    b = np.ascontiguousarray(block, dtype=dtypes[name])
-                    fp.write(b.data.cast("B") if b.size else b"")
+                arr = value if value.ndim == 0 else np.ascontiguousarray(value)
+                np.lib.format.write_array(fp, arr, allow_pickle=False)
     os.replace(tmp, path)
 
 
@@ -220,7 +206,7 @@ def save_dataset(ds: Dataset, path) -> Path:
     meta.setdefault("software_version", __version__)
     fields = {k: np.asarray(v) for k, v in ds.arrays.items()}
     fields.update(_meta_arrays(meta))
-    _write_npz_stream(path, fields)
+    _write_npz(path, fields)
     return path
 
 
@@ -475,11 +461,13 @@ def _render_samples(renderer, pipe, T, target_pose, whole: bool = False):
 
 
 def compute_chunk(cfg: GenerateConfig, k: int, *, reference: bool = False,
-                  threads: int | None = None) -> dict[str, np.ndarray]:  # fmt: skip
+                  threads: int | None = None,
+                  buffers: dict | None = None) -> dict[str, np.ndarray]:  # fmt: skip
     """The per-sample arrays of chunk ``k`` (deterministic in ``cfg.seed`` and ``k``).
 
     The exact path runs the compiled kernel (:mod:`.exact_kernel`, ``threads`` of this process,
-    default all its CPUs); ``reference=True`` runs the numpy reference
+    default all its CPUs; into ``buffers`` of :func:`~.exact_kernel.empty_outputs` if given,
+    which saves the first touch of fresh memory); ``reference=True`` runs the numpy reference
     (:meth:`PoseSampler.sample` and :func:`exact_samples`), equal to rounding. The rendered
     path draws only near the target (:func:`_render_samples`); ``reference=True`` draws and
     processes whole frames, with the same result (tested).
@@ -491,7 +479,7 @@ def compute_chunk(cfg: GenerateConfig, k: int, *, reference: bool = False,
     if cfg.mode == "exact" and not reference:
         from .exact_kernel import sample_exact
 
-        T, out, _ = sample_exact(sampler, n, rng, MIN_AREA_PX, threads=threads)
+        T, out, _ = sample_exact(sampler, n, rng, MIN_AREA_PX, threads=threads, out=buffers)
         out["camera_pose"] = T
         out["valid"] = out["reason"] == 0
         return out
@@ -535,28 +523,94 @@ def _parts_dir(out: Path) -> Path:
     return out.with_name(out.name + ".parts")
 
 
-def _part_path(parts: Path, k: int) -> Path:
-    return parts / f"chunk-{k:06d}.npz"
+#: dtype and row shape of the per-sample members of a generated file, in file order
+_COLUMNS = {
+    "camera_pose": ("<f8", (4, 4)),
+    "m": ("<f8", (ORDER + 1, ORDER + 1)),
+    "mu": ("<f8", (ORDER + 1, ORDER + 1)),
+    "plane": ("<f8", (3,)),
+    "pose": ("<f8", (6,)),
+    "area_px": ("<f8", ()),
+    "valid": ("|b1", ()),
+    "reason": ("|u1", ()),
+}
+_DATA, _JOURNAL = "data.npz.partial", "journal.jsonl"
 
 
-def _part_ok(p: Path, cfg: GenerateConfig, k: int) -> bool:
-    """Whether a chunk file is complete and readable (an interrupted write is not)."""
+@functools.lru_cache(maxsize=4)
+def _layout(cfg: GenerateConfig) -> NpzLayout:
+    return NpzLayout(_COLUMNS, cfg.n)
+
+
+def _write_chunk(fd: int, cfg: GenerateConfig, k: int, out: dict) -> list[int]:
+    """Chunk ``k``'s rows at their offsets in the partial file; their CRC-32, per member
+    (zlib's, which releases the GIL: the worker threads checksum side by side)."""
+    layout, n, crcs = _layout(cfg), cfg.chunk_len(k), []
+    for name, (dtype, shape) in _COLUMNS.items():
+        arr = np.ascontiguousarray(out[name], dtype=dtype)
+        if arr.shape != (n, *shape):
+            raise InputError(f"chunk {k}: field {name!r} has shape {arr.shape}, "
+                             f"expected {(n, *shape)}")  # fmt: skip
+        pwrite_all(fd, arr, layout.offset(name, k * cfg.chunk_size))
+        crcs.append(zlib.crc32(arr))
+    return crcs
+
+
+def _run_chunk(args) -> tuple[int, list[int], list[int]]:
+    """Compute chunk ``k``, write its rows, then record it in the journal (one appended line):
+    ``(k, CRCs per member, counts per reason)``.
+
+    ``args``: config, k, partial file, journal, kernel threads, and a queue of reusable output
+    buffers of chunk 0's length (exact path) or None."""
+    cfg, k, data, journal, threads, bufs = args
+    full = bufs.get() if bufs is not None else None
     try:
-        with np.load(p, allow_pickle=False) as z:
-            return all(z[f].shape[0] == cfg.chunk_len(k) for f in PER_SAMPLE)
-    except Exception:
-        return False
+        rows = {name: a[: cfg.chunk_len(k)] for name, a in full.items()} if full else None
+        out = compute_chunk(cfg, k, threads=threads, buffers=rows)
+        fd = os.open(data, os.O_WRONLY)
+        try:
+            crcs = _write_chunk(fd, cfg, k, out)
+        finally:
+            os.close(fd)
+    finally:
+        if full is not None:
+            bufs.put(full)
+    counts = np.bincount(out["reason"], minlength=len(REASONS)).tolist()
+    fd = os.open(journal, os.O_WRONLY | os.O_APPEND)
+    try:  # one write: lines of several workers do not mix
+        os.write(fd, (json.dumps([k, crcs, counts]) + "\n").encode())
+    finally:
+        os.close(fd)
+    return k, crcs, counts
 
 
-def _run_chunk(args) -> tuple[int, dict[str, int]]:
-    cfg, k, parts = args[:3]
-    out = compute_chunk(cfg, k, threads=args[3] if len(args) > 3 else None)
-    p = _part_path(Path(parts), k)
-    tmp = p.with_name(p.name + ".tmp.npz")
-    np.savez(tmp, **out)
-    os.replace(tmp, p)
-    counts = np.bincount(out["reason"], minlength=len(REASONS))
-    return k, {r: int(c) for r, c in zip(REASONS, counts, strict=True)}
+def _verified_chunks(cfg: GenerateConfig, data: Path, journal: Path) -> dict[int, tuple]:
+    """The chunks the journal records (its last word on each) whose rows in the partial file
+    still have the recorded CRCs: ``k -> (crcs, counts)``."""
+    layout = _layout(cfg)
+    try:
+        lines = journal.read_text().splitlines()
+        if data.stat().st_size < layout.size or json.loads(lines[0]) != layout.signature():
+            return {}
+    except (OSError, IndexError, ValueError):
+        return {}
+    found = {}
+    for line in lines[1:]:
+        try:
+            k, crcs, counts = json.loads(line)
+        except (ValueError, TypeError):  # a line cut short by an interruption
+            continue
+        if k in range(cfg.n_chunks) and len(crcs) == len(_COLUMNS) and len(counts) == len(REASONS):
+            found[k] = (crcs, counts)
+    ok = {}
+    with open(data, "rb") as fh:
+        for k, (crcs, counts) in sorted(found.items()):
+            row = k * cfg.chunk_size
+            if all(pread_crc32(fh.fileno(), layout.offset(name, row),
+                               cfg.chunk_len(k) * layout.row_bytes(name)) == c
+                   for name, c in zip(_COLUMNS, crcs, strict=True)):  # fmt: skip
+                ok[k] = (crcs, counts)
+    return ok
 
 
 def _init_worker() -> None:
@@ -631,85 +685,114 @@ def generate(
     if not out.parent.exists():
         raise InputError(f"output folder does not exist: {out.parent}")
     parts = _parts_dir(out)
-    manifest = parts / "manifest.json"
-    if parts.exists():
-        if not resume:
-            raise InputError(f"{parts} holds an unfinished run; pass --resume or delete it")
+    _open_parts(parts, cfg, resume)
+    data, journal = parts / _DATA, parts / _JOURNAL
+    known = _verified_chunks(cfg, data, journal)
+    if not known:  # a new partial file, of its final layout's size, and an empty journal
+        _allocate(data, _layout(cfg).size)
+        journal.write_text(json.dumps(_layout(cfg).signature()) + "\n")
+    counts = dict.fromkeys(REASONS, 0)
+    for _, c in known.values():
+        for r, v in zip(REASONS, c, strict=True):
+            counts[r] += v
+    if progress:
+        for k in known:
+            progress(cfg.chunk_len(k))
+    todo = [k for k in range(cfg.n_chunks) if k not in known]
+    reused = len(known)
+
+    def record(res) -> None:
+        k, crcs, c = res
+        known[k] = (crcs, c)
+        for r, v in zip(REASONS, c, strict=True):
+            counts[r] += v
+        if progress:
+            progress(cfg.chunk_len(k))
+
+    _compute(cfg, todo, (str(data), str(journal)), workers, record, stop_after_chunks)
+    _finish(data, cfg, tgt, known)
+    os.replace(data, out)
+    shutil.rmtree(parts)
+    return GenerateSummary(out, cfg.n, counts, len(todo), reused)
+
+
+def _allocate(path: Path, size: int) -> None:
+    """A new file of ``size`` bytes, its blocks reserved where the system can (a full disk
+    fails here, and writes into reserved blocks are cheaper)."""
+    with open(path, "wb") as fh:
         try:
-            old = json.loads(manifest.read_text())
-        except (OSError, json.JSONDecodeError):
-            raise InputError(f"{manifest}: missing or unreadable; delete {parts}") from None
-        if old != cfg.as_dict():
-            diff = ", ".join(f"{k} {old.get(k)!r} -> {v!r}" for k, v in cfg.as_dict().items()
-                             if old.get(k) != v)  # fmt: skip
-            raise InputError(f"cannot resume {parts}: settings differ ({diff})")
-    else:
+            os.posix_fallocate(fh.fileno(), 0, size)
+        except AttributeError:  # not on this system
+            fh.truncate(size)
+        except OSError as exc:
+            if exc.errno == errno.ENOSPC:
+                raise InputError(f"{path}: no room for {size} bytes on its disk") from None
+            fh.truncate(size)  # not on this file system
+
+
+def _open_parts(parts: Path, cfg: GenerateConfig, resume: bool) -> None:
+    """Create ``parts`` with the run's manifest, or check an unfinished run's (``resume``)."""
+    manifest = parts / "manifest.json"
+    if not parts.exists():
         parts.mkdir()
         manifest.write_text(json.dumps(cfg.as_dict()))
-    todo, reused = [], 0
-    counts = dict.fromkeys(REASONS, 0)
-    for k in range(cfg.n_chunks):
-        p = _part_path(parts, k)
-        if p.exists() and _part_ok(p, cfg, k):
-            reused += 1
-            with np.load(p, allow_pickle=False) as z:
-                c = np.bincount(z["reason"], minlength=len(REASONS))
-            for r, v in zip(REASONS, c, strict=True):
-                counts[r] += int(v)
-            if progress:
-                progress(cfg.chunk_len(k))
-        else:
-            todo.append(k)
-    done = 0
-    jobs = [(cfg, k, str(parts)) for k in todo]
-    pool = threads = None
+        return
+    if not resume:
+        raise InputError(f"{parts} holds an unfinished run; pass --resume or delete it")
+    try:
+        old = json.loads(manifest.read_text())
+    except (OSError, json.JSONDecodeError):
+        raise InputError(f"{manifest}: missing or unreadable; delete {parts}") from None
+    if old != cfg.as_dict():
+        diff = ", ".join(f"{k} {old.get(k)!r} -> {v!r}" for k, v in cfg.as_dict().items()
+                         if old.get(k) != v)  # fmt: skip
+        raise InputError(f"cannot resume {parts}: settings differ ({diff})")
+
+
+def _compute(cfg: GenerateConfig, todo: list[int], files: tuple[str, str], workers: int,
+             record, stop_after: int | None) -> None:  # fmt: skip
+    """Compute, write and journal the chunks ``todo`` (``files``: partial file, journal),
+    calling ``record`` with each result: exact chunks on ``workers`` threads (the compiled
+    kernel releases the GIL; each thread reuses its output buffers), rendered ones on
+    ``workers`` processes. An interruption lets the running threads finish their chunks."""
+    parallel = workers > 1 and len(todo) > 1
     if cfg.mode == "exact":
-        # compiled, GIL-free kernel: one thread per worker, each computing and writing chunks
-        jobs = [job + (1,) for job in jobs]
-        if workers > 1 and len(jobs) > 1:
-            threads = ThreadPoolExecutor(workers, thread_name_prefix="dataset")
-    elif workers > 1 and len(jobs) > 1:
-        pool = _mp_context().Pool(workers, _init_worker)
+        from .exact_kernel import empty_outputs
+
+        bufs = queue.SimpleQueue()
+        for _ in range(min(workers, len(todo))):
+            bufs.put(empty_outputs(cfg.chunk_len(0)))  # chunk 0 is the longest
+        jobs = [(cfg, k, *files, 1, bufs) for k in todo]
+    else:
+        jobs = [(cfg, k, *files, None, None) for k in todo]
+    threads = ThreadPoolExecutor(workers, "dataset") if parallel and cfg.mode == "exact" else None
+    pool = _mp_context().Pool(workers, _init_worker) if parallel and not threads else None
+    futs = [threads.submit(_run_chunk, j) for j in jobs] if threads else []
     try:
         if pool:
             it = pool.imap_unordered(_run_chunk, jobs)
         elif threads:
-            it = (f.result() for f in as_completed([threads.submit(_run_chunk, j) for j in jobs]))
+            it = (f.result() for f in as_completed(futs))
         else:
             it = map(_run_chunk, jobs)
-        for k, c in it:
-            for r, v in c.items():
-                counts[r] += v
-            done += 1
-            if progress:
-                progress(cfg.chunk_len(k))
-            if stop_after_chunks is not None and done >= stop_after_chunks and done < len(jobs):
+        for done, res in enumerate(it, 1):
+            record(res)
+            if stop_after is not None and done >= stop_after and done < len(jobs):
                 raise KeyboardInterrupt
     finally:
         if pool:
             pool.terminate()
             pool.join()
-        if threads:  # running chunks finish (their files are whole), queued ones are dropped
+        if threads:  # running chunks finish (and journal themselves), queued ones are dropped
             threads.shutdown(wait=True, cancel_futures=True)
-    _merge(out, parts, cfg, tgt)
-    shutil.rmtree(parts)
-    return GenerateSummary(out, cfg.n, counts, done, reused)
 
 
-def _merge(out: Path, parts: Path, cfg: GenerateConfig, target: Target) -> None:
-    """Stream the chunk files into ``out``, field by field (module docstring)."""
-    files = [_part_path(parts, k) for k in range(cfg.n_chunks)]
-    with np.load(files[0], allow_pickle=False) as z:
-        first = {f: z[f] for f in PER_SAMPLE}
-
-    def blocks(name):
-        def gen():
-            for f in files:
-                with np.load(f, allow_pickle=False) as z:
-                    yield z[name]
-
-        return gen
-
+def _finish(data: Path, cfg: GenerateConfig, target: Target, known: dict) -> None:
+    """The zip records of the partial file, with the per-file members (module docstring)."""
+    layout = _layout(cfg)
+    crcs = {name: [(known[k][0][i], cfg.chunk_len(k) * layout.row_bytes(name))
+                   for k in range(cfg.n_chunks)]
+            for i, name in enumerate(_COLUMNS)}  # fmt: skip
     K = camera_preset(cfg.camera)
     meta = {
         "format": FORMAT,
@@ -723,17 +806,18 @@ def _merge(out: Path, parts: Path, cfg: GenerateConfig, target: Target) -> None:
         "camera": cfg.camera,
         "chunk_size": cfg.chunk_size,
     }
-    fields: dict = {f: blocks(f) for f in PER_SAMPLE}
-    fields.update({
+    small = {
         "target_pose": DEFAULT_TARGET_POSE.copy(),
         "outline": target.outline.copy(),
         "intrinsics": np.array([K.fx, K.fy, K.cx, K.cy]),
         "image_size": np.array([K.width, K.height], dtype=np.int64),
-    })  # fmt: skip
-    fields.update(_meta_arrays(meta))
-    shapes = {f: (cfg.n,) + first[f].shape[1:] for f in PER_SAMPLE}
-    dtypes = {f: first[f].dtype for f in PER_SAMPLE}
-    _write_npz_stream(out, fields, shapes, dtypes)
+        **_meta_arrays(meta),
+    }
+    fd = os.open(data, os.O_RDWR)
+    try:
+        layout.finish(fd, crcs, small)
+    finally:
+        os.close(fd)
 
 
 # ---------------------------------------------------------------------------------------------

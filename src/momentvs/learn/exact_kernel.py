@@ -6,12 +6,14 @@ importing momentvs stays cheap. It computes, per sample, what the numpy referenc
 :func:`momentvs.learn.dataset.exact_samples`) computes, with the same operations in the same
 order, fused into one pass over the samples:
 
-* :func:`sample_poses`: steps 1-5 of :mod:`.sampler`. The random numbers are drawn by the
+* :func:`sample_exact`: steps 1-5 of :mod:`.sampler`. The random numbers are drawn by the
   caller's numpy ``Generator`` with the reference's calls, block sizes and order, so both paths
   see the same numbers; the kernel then builds the look-at frame (eqs. 3.3-3.8), the tilt
-  limits, ``Rz(theta) Rx(a_x) Ry(a_y)``, the target in the camera frame, projects the outline and
-  applies the 10 px in-view test, candidate by candidate.
-* :func:`exact_fields`: for accepted poses, the outline projected to normalized image
+  limits, ``Rz(theta) Rx(a_x) Ry(a_y)``, the target in the camera frame, and projects the
+  outline; the projection gives the 10 px in-view test (step 5) and the fields below, which
+  go straight to the accepted candidate's row of the result (the 2-3 % rejected candidates
+  cost their projection and moments, no copy of the accepted ones follows).
+* :func:`exact_fields`: for given poses, the outline projected to normalized image
   coordinates (eq. 2.8), its raw moments about the vertex mean by Green's theorem (each edge
   (a, b) closes the triangle (0, a, b); the order-k moments are the coefficients of
   ``det(a, b) h_k(A, B)``, ``h_k = A h_(k-1) + B^k``, as in
@@ -19,11 +21,12 @@ order, fused into one pass over the samples:
   the centroid (``mu``, eq. 2.16) by the binomial theorem; the plane ``(A, B, C)`` of eq. 2.29,
   the thesis pose (mm, deg), the area in pixels and the reason code.
 
-The order is fixed at 5 (the data sets' ``ORDER``). Samples are independent, so the result
-does not depend on the number of threads: :func:`exact_fields` runs over numba's threads
-(``prange``) or, with ``parallel=False``, in the calling thread with the GIL released (the
-generator runs one such call per worker thread). Results agree with the numpy reference to
-rounding (its matrix products go through BLAS, which may fuse multiply-adds).
+The order is fixed at 5 (the data sets' ``ORDER``). Samples are lane-blocked (``_L`` side by
+side, the innermost loops over the lanes vectorize) and independent, so the result does not
+depend on the number of threads: the kernels run in the calling thread with the GIL released,
+on contiguous ranges of a block side by side (the generator runs one thread per chunk).
+Results agree with the numpy reference to rounding (its matrix products go through BLAS,
+which may fuse multiply-adds).
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ from ..errors import InputError
 from .sampler import _BLOCK as _SAMPLER_BLOCK
 from .sampler import UP
 
-__all__ = ["ORDER", "default_threads", "exact_fields", "sample_exact"]
+__all__ = ["ORDER", "default_threads", "empty_outputs", "exact_fields", "sample_exact"]
 
 ORDER = 5
 _N = ORDER + 1
@@ -50,7 +53,6 @@ _jit = numba.njit(**_opts)
 # error flags of exact_fields (raised as InputError by the wrapper)
 _ERR_PLANE = 1  # the target plane passes through the camera centre
 _ERR_AREA = 2  # the projected outline has zero area
-_REJECTED = 3  # reason code of a vertex out of view (step 5 of the sampler)
 
 
 def _local_scale() -> np.ndarray:
@@ -302,80 +304,92 @@ def _green_lanes(XY, nv, acc, nl):
 
 
 @_jit
-def _translate_lanes(mt, S, r1, r2, binom, out, tmp, pw, nl):
-    """``out`` (36 rows): moments ``mt`` moved by the lanes' ``(t1, t2)`` = rows ``r1, r2`` of
-    ``S``, ``m'_pq = sum_kl C(p, k) C(q, l) t1^(p - k) t2^(q - l) m_kl`` by the binomial
-    theorem, in moments._translate_t's order. ``pw`` (12 rows) holds the powers."""
-    for j in range(nl):
-        pw[j] = 1.0
-        pw[_N * nl + j] = 1.0
-        pw[nl + j] = S[r1 * nl + j]
-        pw[(_N + 1) * nl + j] = S[r2 * nl + j]
-    for k in range(2, _N):
-        for j in range(nl):
-            pw[k * nl + j] = pw[(k - 1) * nl + j] * pw[nl + j]
-            pw[(_N + k) * nl + j] = pw[(_N + k - 1) * nl + j] * pw[(_N + 1) * nl + j]
-    for p in range(_N):  # along x: tmp_pq = sum_k C(p, k) t1^(p - k) m_kq
-        for q in range(_N - p):
-            r = (p * _N + q) * nl
-            for j in range(nl):
-                tmp[r + j] = mt[r + j]
-            for k in range(p):
-                c = binom[p, k]
-                rk, rp = (k * _N + q) * nl, (p - k) * nl
-                for j in range(nl):
-                    tmp[r + j] = tmp[r + j] + c * (pw[rp + j] * mt[rk + j])
-    for p in range(_N):  # along y: out_pq = sum_l C(q, l) t2^(q - l) tmp_pl
-        for q in range(_N - p):
-            r = (p * _N + q) * nl
-            for j in range(nl):
-                out[r + j] = tmp[r + j]
-            for k in range(q):
-                c = binom[q, k]
-                rk, rp = (p * _N + k) * nl, (_N + q - k) * nl
-                for j in range(nl):
-                    out[r + j] = out[r + j] + c * (pw[rp + j] * tmp[rk + j])
-
-
-@_jit
-def _store_lanes(src, dst, lo, cnt, nl):
-    """Lanes ``0..cnt`` of ``src`` (36 rows) into ``dst[lo + j]`` (n, 6, 6), zero above order 5."""
+def _translate_store(mt, S, r1, r2, binom, rows, cnt, dst, w, nl):
+    """``dst[rows[j]]`` (6, 6) for the lanes with ``rows[j] >= 0``: their moments ``mt``
+    (36 rows) moved by ``(t1, t2)`` = rows ``r1, r2`` of ``S``,
+    ``m'_pq = sum_kl C(p, k) C(q, l) t1^(p - k) t2^(q - l) m_kl`` by the binomial theorem, in
+    moments._translate_t's order; zero above order 5. ``w``: 48 scratch values."""
     for j in range(cnt):
-        for p in range(_N):
+        r = rows[j]
+        if r < 0:
+            continue
+        w[0], w[1] = 1.0, S[r1 * nl + j]  # powers of t1 in w[0:6], of t2 in w[6:12]
+        w[_N], w[_N + 1] = 1.0, S[r2 * nl + j]
+        for k in range(2, _N):
+            w[k] = w[k - 1] * w[1]
+            w[_N + k] = w[_N + k - 1] * w[_N + 1]
+        for p in range(_N):  # along x: w[12 + 6 p + q] = sum_k C(p, k) t1^(p - k) m_kq
+            for q in range(_N - p):
+                t = mt[(p * _N + q) * nl + j]
+                for k in range(p):
+                    t = t + binom[p, k] * (w[p - k] * mt[(k * _N + q) * nl + j])
+                w[2 * _N + p * _N + q] = t
+        for p in range(_N):  # along y: sum_l C(q, l) t2^(q - l) w[12 + 6 p + l]
             for q in range(_N):
-                dst[lo + j, p, q] = src[(p * _N + q) * nl + j] if p + q <= ORDER else 0.0
+                if p + q > ORDER:
+                    dst[r, p, q] = 0.0
+                    continue
+                t = w[2 * _N + p * _N + q]
+                for k in range(q):
+                    t = t + binom[q, k] * (w[_N + q - k] * w[2 * _N + p * _N + k])
+                dst[r, p, q] = t
 
 
 @_jit
 def _work(nv, nl):
-    """Work arrays of one thread: P, XY, S, acc, loc, tmp, res, pw, Rc, tc."""
-    nn = _N * _N * nl
+    """Work arrays of one thread: P, XY, S, acc, loc, tw, Q, rows, Rc, tc."""
     return (np.empty(9 * nl), np.empty(2 * nv * nl), np.empty(8 * nl), np.empty(_NC * nl),
-            np.empty(nn), np.empty(nn), np.empty(nn), np.empty(2 * _N * nl), np.empty((3, 3)),
-            np.empty(3))  # fmt: skip
+            np.empty(_N * _N * nl), np.empty(2 * _N + _N * _N), np.empty(4 * nl),
+            np.empty(nl, np.int64), np.empty((3, 3)), np.empty(3))  # fmt: skip
 
 
 @_jit
-def _exact_block(lo, hi, T, Tt, outline, cam, scale, binom, m, mu, plane, pose, area, reason, W,
-                 nl):  # fmt: skip
-    """The exact fields of samples ``lo .. hi`` (at most ``nl``, padded); error flags."""
-    P, XY, S, acc, loc, tmp, res, pw, Rc, tc = W
+def _block_rows(S, rows, lo, cnt, base, cap, nl):
+    """Output rows of the block's lanes: ``lo + j`` when ``cap < 0`` (every lane), else the
+    next of ``base, base + 1, ..`` for the lanes in view, -1 for the others and once
+    ``cap`` rows are taken. The number of lanes in view."""
+    got = 0
+    for j in range(cnt):
+        if cap < 0:
+            rows[j] = lo + j
+        elif S[_R_OK * nl + j] == 0.0:
+            rows[j] = base + got if got < cap else -1
+            got += 1
+        else:
+            rows[j] = -1
+    return got
+
+
+@_jit
+def _exact_block(lo, hi, T, Tt, outline, cam, scale, binom, out, base, cap, W, nl):
+    """The exact fields of the poses ``T[lo:hi]`` (at most ``nl``, padded) into the rows
+    :func:`_block_rows` gives; ``(error flags of the stored rows, lanes in view)``."""
+    T_out, m, mu, plane, pose, area, reason = out
+    P, XY, S, acc, loc, tw, Q, rows, Rc, tc = W
     nv = outline.shape[0]
     cnt = hi - lo
-    err = 0
     for j in range(nl):
         i = lo + j if j < cnt else lo  # padding lanes repeat sample lo
         _camera_from_target(T[i], Tt, Rc, tc)
         _lane_params(Rc, tc, P, j, nl)
-        if j < cnt:
-            # plane (A, B, C) = n / (n . t), n the target's z axis in the camera (eq. 2.29)
-            d = Rc[0, 2] * tc[0] + Rc[1, 2] * tc[1] + Rc[2, 2] * tc[2]
-            if d == 0.0:
+        # plane (A, B, C) = n / (n . t), n the target's z axis in the camera (eq. 2.29)
+        d = Rc[0, 2] * tc[0] + Rc[1, 2] * tc[1] + Rc[2, 2] * tc[2]
+        for k in range(3):
+            Q[k * nl + j] = Rc[k, 2] / d
+        Q[3 * nl + j] = d
+    _project_lanes(P, outline, cam, XY, S, nl)
+    seen = _block_rows(S, rows, lo, cnt, base, cap, nl)
+    err = 0
+    for j in range(cnt):
+        r = rows[j]
+        if r >= 0:
+            if Q[3 * nl + j] == 0.0:
                 err |= _ERR_PLANE
             for k in range(3):
-                plane[i, k] = Rc[k, 2] / d
-            _thesis_pose(T[i], pose[i])
-    _project_lanes(P, outline, cam, XY, S, nl)
+                plane[r, k] = Q[k * nl + j]
+            _thesis_pose(T[lo + j], pose[r])
+            if T_out.shape[0] > 0:
+                T_out[r] = T[lo + j]
     for j in range(nl):  # local origin: the vertex mean (as polygon_moments)
         S[_R_OX * nl + j] = S[_R_OX * nl + j] / nv
         S[_R_OY * nl + j] = S[_R_OY * nl + j] / nv
@@ -404,53 +418,53 @@ def _exact_block(lo, hi, T, Tt, outline, cam, scale, binom, m, mu, plane, pose, 
     for j in range(nl):
         S[_R_DX * nl + j] = -(loc[_N * nl + j] / loc[j])  # -m10 / m00
         S[_R_DY * nl + j] = -(loc[nl + j] / loc[j])  # -m01 / m00
-    _translate_lanes(loc, S, _R_DX, _R_DY, binom, res, tmp, pw, nl)  # central (eq. 2.16)
-    _store_lanes(res, mu, lo, cnt, nl)
-    _translate_lanes(loc, S, _R_OX, _R_OY, binom, res, tmp, pw, nl)  # raw (eq. 2.15)
-    _store_lanes(res, m, lo, cnt, nl)
+    _translate_store(loc, S, _R_DX, _R_DY, binom, rows, cnt, mu, tw, nl)  # central (eq. 2.16)
+    _translate_store(loc, S, _R_OX, _R_OY, binom, rows, cnt, m, tw, nl)  # raw (eq. 2.15)
     fxy = cam[0] * cam[1]
     for j in range(cnt):
-        i = lo + j
-        mu[i, 1, 0] = 0.0
-        mu[i, 0, 1] = 0.0
-        if S[_R_SG * nl + j] == 0.0:
-            err |= _ERR_AREA
-        apx = m[i, 0, 0] * fxy
-        area[i] = apx
-        inside = S[_R_OK * nl + j] == 0.0
-        reason[i] = 0 if inside and apx > cam[7] else (1 if inside else 3)
-    return err
+        r = rows[j]
+        if r >= 0:
+            mu[r, 1, 0] = 0.0
+            mu[r, 0, 1] = 0.0
+            if S[_R_SG * nl + j] == 0.0:
+                err |= _ERR_AREA
+            apx = m[r, 0, 0] * fxy
+            area[r] = apx
+            inside = S[_R_OK * nl + j] == 0.0
+            reason[r] = 0 if inside and apx > cam[7] else (1 if inside else 3)
+    return err, seen
 
 
 @_jit
-def _kernel(lo, hi, c, th, ux, uy, centre, up, lim, Tt, outline, cam, scale, binom, T, m, mu,
-            plane, pose, area, reason, nl):  # fmt: skip
-    """The exact fields of samples ``lo .. hi``; with candidates ``c`` (not empty), steps 1-4
-    of the sampler first make their poses ``T`` (reason 3: step 5 rejects the candidate, and
-    the error flags are those of the accepted samples only)."""
+def _kernel(lo, hi, Tt, outline, cam, scale, binom, T, out, base, cap, nl):
+    """:func:`_exact_block` over ``lo .. hi``: ``(error flags, lanes in view)``; with
+    ``cap >= 0``, at most ``cap`` rows from ``base`` on."""
     W = _work(outline.shape[0], nl)
-    propose = c.shape[0] > 0
-    if propose:
-        M = np.empty((3, 3))
-        for i in range(lo, hi):
-            _look_at_pose(c[i], th[i], ux[i], uy[i], centre, up, lim, T[i], M)
-    err = 0
+    err = seen = 0
     for b in range(lo, hi, nl):
-        e = _exact_block(b, min(b + nl, hi), T, Tt, outline, cam, scale, binom, m, mu, plane,
-                         pose, area, reason, W, nl)  # fmt: skip
-        if propose:
-            e = 0
-            for i in range(b, min(b + nl, hi)):
-                if reason[i] != _REJECTED and not (np.isfinite(plane[i, 0]) and area[i] != 0.0):
-                    e = _ERR_AREA
+        left = max(cap - seen, 0) if cap >= 0 else cap
+        e, k = _exact_block(b, min(b + nl, hi), T, Tt, outline, cam, scale, binom, out,
+                            base + seen, left, W, nl)  # fmt: skip
         err |= e
-    return err
+        seen += k
+    return err, seen
+
+
+@_jit
+def _propose(lo, hi, c, th, ux, uy, centre, up, lim, Tt, outline, cam, scale, binom, T, out,
+             base, cap, nl):  # fmt: skip
+    """Steps 1-4 of the sampler for candidates ``lo .. hi`` into ``T``, then :func:`_kernel`
+    keeps those in view (step 5) from row ``base`` on."""
+    M = np.empty((3, 3))
+    for i in range(lo, hi):
+        _look_at_pose(c[i], th[i], ux[i], uy[i], centre, up, lim, T[i], M)
+    return _kernel(lo, hi, Tt, outline, cam, scale, binom, T, out, base, cap, nl)
 
 
 # ---------------------------------------------------------------------------------------------
 # Python entry points
 
-_FIELDS = ("m", "mu", "plane", "pose", "area_px", "reason")
+_OUT = ("camera_pose", "m", "mu", "plane", "pose", "area_px", "reason")  # kernel order
 
 
 def _camera_params(intrinsics, margin_px: float, min_area_px: float) -> np.ndarray:
@@ -461,15 +475,19 @@ def _camera_params(intrinsics, margin_px: float, min_area_px: float) -> np.ndarr
                      K.height - 0.5 - margin_px, min_area_px], dtype=float)  # fmt: skip
 
 
-def _empty_fields(n: int) -> dict[str, np.ndarray]:
-    return {
+def empty_outputs(n: int, camera_pose: bool = True) -> dict[str, np.ndarray]:
+    """Uninitialized output arrays of ``n`` samples (``camera_pose`` with 0 rows if not
+    ``camera_pose``), to fill with :func:`sample_exact`."""
+    out = {"camera_pose": np.empty((n if camera_pose else 0, 4, 4))}
+    out.update({
         "m": np.empty((n, _N, _N)),
         "mu": np.empty((n, _N, _N)),
         "plane": np.empty((n, 3)),
         "pose": np.empty((n, 6)),
         "area_px": np.empty(n),
         "reason": np.empty(n, np.uint8),
-    }
+    })  # fmt: skip
+    return out
 
 
 def _static(sampler, min_area_px: float):
@@ -479,19 +497,20 @@ def _static(sampler, min_area_px: float):
             _BINOM)  # fmt: skip
 
 
-def _run(kernel, n: int, threads: int, *args) -> int:
-    """``kernel(lo, hi, *args)`` over ``0 .. n`` split into ``threads`` contiguous ranges run
-    side by side (the kernels release the GIL); the OR of their error flags."""
+def _split(n: int, threads: int) -> list[int]:
+    """Bounds of ``0 .. n`` cut into at most ``threads`` ranges that start at a lane block."""
     threads = max(1, min(int(threads), -(-n // _L)))
-    if threads == 1:
-        return int(kernel(0, n, *args))
-    cuts = [(k * n // threads) // _L * _L for k in range(threads)] + [n]
-    with _executor(threads) as pool:
-        futs = [pool.submit(kernel, cuts[k], cuts[k + 1], *args) for k in range(threads)]
-        err = 0
-        for f in futs:
-            err |= int(f.result())
-    return err
+    return [(k * n // threads) // _L * _L for k in range(threads)] + [n]
+
+
+def _run(kernel, cuts: list[int], args: list[tuple]) -> list:
+    """``kernel(cuts[k], cuts[k + 1], *args[k])`` for every range, side by side (the kernels
+    release the GIL): their results in order."""
+    if len(cuts) == 2:
+        return [kernel(cuts[0], cuts[1], *args[0])]
+    with _executor(len(cuts) - 1) as pool:
+        futs = [pool.submit(kernel, cuts[k], cuts[k + 1], *a) for k, a in enumerate(args)]
+        return [f.result() for f in futs]
 
 
 @contextmanager
@@ -525,40 +544,51 @@ def exact_fields(sampler, T_world_cam, min_area_px: float,
         raise InputError(f"camera poses must have shape (n, 4, 4), got {T.shape}")
     if not np.all(np.isfinite(T)):
         raise InputError("camera poses contain NaN or inf")
-    out = _empty_fields(T.shape[0])
-    none = np.empty((0, 3)), np.empty(0), np.empty(0), np.empty(0), np.empty(3), np.empty(3)
-    err = _run(_kernel, T.shape[0], threads or default_threads(), *none, np.empty(6),
-               *_static(sampler, min_area_px), T, *(out[k] for k in _FIELDS), _L)  # fmt: skip
+    out = empty_outputs(T.shape[0], camera_pose=False)
+    dst = tuple(out[k] for k in _OUT)
+    cuts = _split(T.shape[0], threads or default_threads())
+    args = (*_static(sampler, min_area_px), T, dst, 0, -1, _L)
+    res = _run(_kernel, cuts, [args] * (len(cuts) - 1))
+    err = 0
+    for e, _ in res:
+        err |= e
     if err & _ERR_PLANE:
         raise InputError("the plane passes through the camera centre: 1/Z is undefined")
     if err & _ERR_AREA:
         raise InputError("a projected outline has zero area")
+    del out["camera_pose"]
     return out
 
 
 def sample_exact(
-    sampler, n: int, rng: np.random.Generator, min_area_px: float, threads: int | None = None
+    sampler,
+    n: int,
+    rng: np.random.Generator,
+    min_area_px: float,
+    threads: int | None = None,
+    out: dict[str, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray], int]:
     """``n`` accepted poses and their exact fields, fused: ``(T (n, 4, 4), fields, rejected)``.
 
     Equals ``T, rejected = sampler.sample(n, rng)`` then :func:`exact_fields` ``(sampler, T)``:
     the random numbers are drawn with the reference's calls, block sizes and order; every
-    candidate of a block gets its exact fields at once (the in-view test of step 5 comes out of
-    the same projection) and the accepted ones are kept in order. ``threads`` share each block
-    (default :func:`default_threads`); they do not change the result.
+    candidate of a block is projected once, and those in view (step 5) get their fields
+    written straight to their rows of the result, in order. ``threads`` share each block
+    (default :func:`default_threads`; a range after the first writes from its first
+    candidate's row on, then moves down by the earlier ranges' rejections); they do not
+    change the result. ``out``: arrays of ``n`` rows to fill, with the keys of
+    :func:`empty_outputs` (``fields`` holds them but ``camera_pose``).
     """
     if n < 0:
         raise InputError(f"n must be >= 0, got {n}")
     threads = threads or default_threads()
     lim = sampler.limits
     lims = np.array([lim.near_m, lim.far_m, lim.rx_near, lim.rx_far, lim.ry_near, lim.ry_far])
-    centre = np.ascontiguousarray(sampler.centre, dtype=float)
-    up = np.asarray(UP, dtype=float)
-    static = _static(sampler, min_area_px)
-    T_out = np.empty((n, 4, 4))
-    out = _empty_fields(n)
-    cand = _empty_fields(_SAMPLER_BLOCK)
-    T_c = np.empty((_SAMPLER_BLOCK, 4, 4))
+    pre = (np.ascontiguousarray(sampler.centre, dtype=float), np.asarray(UP, dtype=float), lims,
+           *_static(sampler, min_area_px), np.empty((_SAMPLER_BLOCK, 4, 4)))  # fmt: skip
+    out = empty_outputs(n) if out is None else out
+    dst = tuple(out[k] for k in _OUT)
+    stage = None
     got = rejected = 0
     while got < n:
         batch = min(_SAMPLER_BLOCK, max(64, int((n - got) * 1.05) + 16))
@@ -566,16 +596,28 @@ def sample_exact(
         th = np.radians(rng.uniform(*sampler.rz_range_deg, batch))
         ux = rng.uniform(-1.0, 1.0, batch)
         uy = rng.uniform(-1.0, 1.0, batch)
-        err = _run(_kernel, batch, threads, c, th, ux, uy, centre, up, lims, *static, T_c,
-                   *(cand[k] for k in _FIELDS), _L)  # fmt: skip
-        if err:  # pragma: no cover - an in-view outline always has an area and a plane
+        cuts = _split(batch, threads)
+        # the first range writes its rows in place; the others write theirs from the row of
+        # their first candidate on (where every candidate fits, else in ``stage``) and are
+        # moved down into place afterwards
+        room = got + batch <= n
+        if len(cuts) > 2 and not room and stage is None:
+            stage = tuple(empty_outputs(_SAMPLER_BLOCK)[k] for k in _OUT)
+        src = [(dst, got + c0) if room else (stage, c0) for c0 in cuts[:-1]]
+        where = [(dst, got, n - got)]
+        where += [(*src[k], cuts[k + 1] - cuts[k]) for k in range(1, len(cuts) - 1)]
+        res = _run(_propose, cuts, [(c, th, ux, uy, *pre, *w, _L) for w in where])
+        if any(e for e, _ in res):  # pragma: no cover - in view: an area and a plane
             raise InputError("a sampled pose gave a degenerate outline")
-        keep = np.flatnonzero(cand["reason"][:batch] != _REJECTED)
-        rejected += batch - len(keep)
-        keep = keep[: n - got]
-        take = len(keep)
-        np.take(T_c, keep, axis=0, out=T_out[got : got + take])
-        for k in _FIELDS:
-            np.take(cand[k], keep, axis=0, out=out[k][got : got + take])
-        got += take
-    return T_out, out, rejected
+        rejected += batch - sum(k for _, k in res)
+        row = got + min(res[0][1], n - got)
+        for k in range(1, len(res)):
+            take = min(res[k][1], n - row)
+            arrays, first = src[k]
+            for a, b in zip(dst, arrays, strict=True):
+                a[row : row + take] = b[first : first + take]  # overlaps: numpy buffers
+            row += take
+        got = row
+    fields = dict(out)
+    T = fields.pop("camera_pose")
+    return T, fields, rejected
