@@ -2,8 +2,8 @@
 
 Run: ``python benchmarks/bench_dataset.py [--full]``. Prints:
 
-* ``generate --render`` at 640x480 on 2 workers, clean and realistic profiles, samples/s
-  (issue targets 5,000/s and 2,000/s; the thesis' RoboDK run made 9/s);
+* ``generate --render`` of 40,960 samples at 640x480 on 2 workers, clean and realistic
+  profiles, samples/s (issue targets 5,000/s and 2,000/s; the thesis' RoboDK run made 9/s);
 * ``generate --exact`` on 2 workers end to end (file written; each run starts with the previous
   file removed and the page cache written out, see :func:`_flushed`), and the exact path's compute
   alone in one process (the compiled kernel on all the process' CPUs), samples/s (target
@@ -64,12 +64,12 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     out: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        n_r = 4096
+        n_r = 40960  # 20 chunks a profile: the workers' start-up (a second) counts little
         for profile in ("clean", "realistic"):
             p = d / f"render-{profile}.npz"
             out[f"render_{profile}_per_s"] = _rate(
                 lambda p=p, profile=profile: generate(
-                    p, n_r, seed=1, mode="render", profile=profile, workers=2, chunk_size=512
+                    p, n_r, seed=1, mode="render", profile=profile, workers=2
                 ),
                 n_r,
             )
