@@ -341,6 +341,20 @@ class DNNModel:
         return folder
 
 
+def read_json(path: Path, fmt: str, version: int, kind: str) -> dict:
+    """A JSON object of format ``fmt``, refused (InputError naming ``path``) when unreadable,
+    of another format, or of a version newer than ``version``."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: unreadable ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != fmt:
+        raise InputError(f"{path}: not a {fmt} {kind}")
+    if int(doc.get("version", 0)) > version:
+        raise InputError(f"{path}: {kind} version {doc['version']} is newer than {version}")
+    return doc
+
+
 _META_SKIP = ("format", "version", "config", "inputs", "outputs", "normalization")
 
 
@@ -359,14 +373,7 @@ def load_model(path=None) -> DNNModel:
     if not cfg_path.is_file() or not w_path.is_file():
         what = "the shipped model" if path is None else str(folder)
         raise InputError(f"{what}: no model here (needs model.json and weights.npz)")
-    try:
-        doc = json.loads(cfg_path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"{cfg_path}: unreadable ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise InputError(f"{cfg_path}: not a {FORMAT} model")
-    if int(doc.get("version", 0)) > VERSION:
-        raise InputError(f"{cfg_path}: model version {doc['version']} is newer than {VERSION}")
+    doc = read_json(cfg_path, FORMAT, VERSION, "model")
     cfg = DNNConfig.from_dict(dict(doc.get("config", {})))
     if list(doc.get("inputs", [])) != list(cfg.input_names):
         raise InputError(

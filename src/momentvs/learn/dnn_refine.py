@@ -130,14 +130,9 @@ def load_refiner(folder) -> Refiner | None:
     path = Path(folder) / REFINE_FILE
     if not path.is_file():
         return None
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: unreadable ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise InputError(f"{path}: not a {FORMAT} file")
-    if int(doc.get("version", 0)) > VERSION:
-        raise InputError(f"{path}: version {doc['version']} is newer than {VERSION}")
+    from .dnn_model import read_json
+
+    doc = read_json(path, FORMAT, VERSION, "refinement")
     if doc.get("features") != list(FEATURES) or doc.get("steps") != list(STEPS):
         raise InputError(f"{path}: features or steps differ from this version's {FEATURES}")
     try:
