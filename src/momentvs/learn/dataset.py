@@ -440,14 +440,14 @@ def _render_samples(renderer, pipe, T, target_pose, whole: bool = False):
     frame = np.empty(renderer.shape, np.uint8)
     Tt = None if np.array_equal(target_pose, DEFAULT_TARGET_POSE) else target_pose  # checked
     clip = pipe.config.roi_margin_px + 4  # the ring lies at most 3 px beyond the ROI's mask
-    gen = renderer.rng.bit_generator
+    gen = renderer.rng.bit_generator if renderer.draws_random else None
     for i in range(n):
         res = None
         if not whole:
-            state = gen.state
+            state = gen.state if gen is not None else None
             img = renderer.render(camera_pose=T[i], target_pose=Tt, out=frame, clip_margin=clip)
             res = pipe.process(img, hint=renderer.last_box, hint_only=True)
-            if res is None:
+            if res is None and gen is not None:
                 gen.state = state
         if res is None:
             img = renderer.render(camera_pose=T[i], target_pose=Tt, out=frame)

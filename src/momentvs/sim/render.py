@@ -527,6 +527,13 @@ class Renderer:
         self._n_outline = len(self.target.outline)
         self._K = self.intrinsics.matrix
 
+    @property
+    def draws_random(self) -> bool:
+        """Whether a frame draws random numbers (pose, colour jitter, noise, background)."""
+        pr = self.profile
+        return bool(pr.jitter_m or pr.jitter_rad or pr.colour_jitter or pr.noise_sigma
+                    or len(self._backgrounds) > 1)  # fmt: skip
+
     def _raster_buffers(self):
         """Accumulator (H, W + 1), touched-cell flags (H, W + 1 rounded up to 8) and the flags
         as uint64 words, for :func:`momentvs.sim.raster.draw` (kept zero between frames)."""
