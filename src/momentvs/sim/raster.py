@@ -313,7 +313,7 @@ def _box(x0, y0, x1, y1, width, height, pad, box, at):
 
 
 @_jit
-def project(points, n, K, C, B, J, near, width, height, pad, uv, puv, fill, box):
+def project(points, n, K, C, B, J, near, width, height, pad, uv, puv, box):
     """Project the silhouette and its plate into the frame (eq. 2.8, pixels): one call per frame.
 
     Parameters
@@ -328,11 +328,10 @@ def project(points, n, K, C, B, J, near, width, height, pad, uv, puv, fill, box)
         coordinates: clipping commutes with K), the silhouette must lie beyond it.
     width, height, pad : int
         Frame size and the extra margin of the plate's box (blur).
-    uv : (n, 2), puv : (2 m, 2) float64; fill : (2 m, 2) int32; box : (8,) int64
-        Outputs: silhouette and plate pixels, the plate in OpenCV's 2-bit fixed point
-        (``rint(4 puv)`` for ``cv2.fillPoly(..., shift=2)``), and the boxes (u0, v0, u1, v1) of
-        the silhouette (grown by 1) and of the plate (clipped to the frame first, grown by
-        1 + pad) as :meth:`momentvs.sim.render.Renderer.render` draws them.
+    uv : (n, 2), puv : (2 m, 2) float64; box : (8,) int64
+        Outputs: silhouette and plate pixels, and the boxes (u0, v0, u1, v1) of the silhouette
+        (grown by 1) and of the plate (clipped to the frame first, grown by 1 + pad) as
+        :meth:`momentvs.sim.render.Renderer.render` draws them.
 
     Returns
     -------
@@ -416,10 +415,6 @@ def project(points, n, K, C, B, J, near, width, height, pad, uv, puv, fill, box)
     )  # fmt: skip
     guard = 4.0 * max(width, height)
     far = min(px0, py0) < -guard or max(px1, py1) > guard
-    if not far:
-        for i in range(k):
-            for r in range(2):
-                fill[i, r] = np.int32(np.rint(puv[i, r] * 4.0))
     return True, k, far
 
 

@@ -515,7 +515,7 @@ class Renderer:
         self._lut_cache: dict = {}
         self._raster = None  # the rasterizer's accumulator and flags (zero between frames)
         self._out_views = (None, None, None)
-        self._uv = self._puv = self._fill = None  # the projection kernel's outputs
+        self._uv = self._puv = None  # the projection kernel's outputs
         self._span_buf = None  # the plate's pixel spans, a row each
         self._plates = None  # realistic: the shaded, noisy plate over the frame (built lazily)
         self._dirty = None  # (buffer, background variant, box) the last frame drew into
@@ -650,11 +650,10 @@ class Renderer:
                 m = len(self._points_h) - n
                 self._uv = np.empty((n, 2))
                 self._puv = np.empty((2 * m, 2))
-                self._fill = np.empty((2 * m, 2), np.int32)
                 self._boxes = np.empty(8, np.int64)
             ok, k, far = kern.project(
                 self._points_h, n, self._K, C, B, J, _NEAR, w, h, blur_pad,
-                self._uv, self._puv, self._fill, self._boxes,
+                self._uv, self._puv, self._boxes,
             )  # fmt: skip
             uv, puv = self._uv, self._puv[:k]
             if ok:
