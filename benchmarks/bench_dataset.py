@@ -81,6 +81,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
             setup=lambda: _flushed(pe),
         )  # fmt: skip
         out["bytes_per_sample"] = pe.stat().st_size / n_e
+        os.sync()  # the last file's write-back would otherwise run during the compute figures
         cfg = GenerateConfig(65536, 1, "d415-640x480", "pin", "clean", "exact", 65536)
         out["exact_compute_1proc_per_s"], out["exact_compute_cpu_us"] = _median_rate(
             lambda: compute_chunk(cfg, 0), cfg.n, 7

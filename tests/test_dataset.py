@@ -379,6 +379,19 @@ def test_crc32_combine_equals_the_crc_of_the_concatenation():
         crc32_combine(1, 2, -1)
 
 
+def test_the_writers_crc32_is_zlibs():
+    import zlib
+
+    from momentvs.learn.npz_writer import crc32
+
+    rng = np.random.default_rng(1)
+    for n in (0, 1, 15, 16, 17, 1000, 65536 + 15):
+        b = rng.bytes(n)
+        assert crc32(b) == zlib.crc32(b) and crc32(b, 0xABC) == zlib.crc32(b, 0xABC), n
+    m = rng.random((333, 6, 6))
+    assert crc32(m) == zlib.crc32(m) and crc32(m[5:9]) == zlib.crc32(m[5:9].tobytes())
+
+
 def test_file_size_per_sample_below_the_thesis(exact_file):
     assert exact_file.stat().st_size / 3000 < 405e6 / 434528
 

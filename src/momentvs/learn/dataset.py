@@ -54,7 +54,6 @@ import queue
 import shutil
 import threading
 import zipfile
-import zlib
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -69,7 +68,7 @@ from ..geometry import pose_to_thesis
 from ..moments import polygon_moments
 from ..sim.render import DEFAULT_TARGET_POSE, PROFILES
 from ..sim.targets import Target, load_target
-from .npz_writer import NpzLayout, pread_crc32, pwrite_all
+from .npz_writer import NpzLayout, crc32, pread_crc32, pwrite_all
 from .sampler import MARGIN_PX, PoseSampler, outline_in_camera
 
 __all__ = [
@@ -544,7 +543,7 @@ def _layout(cfg: GenerateConfig) -> NpzLayout:
 
 def _write_chunk(fd: int, cfg: GenerateConfig, k: int, out: dict) -> list[int]:
     """Chunk ``k``'s rows at their offsets in the partial file; their CRC-32, per member
-    (zlib's, which releases the GIL: the worker threads checksum side by side)."""
+    (ISA-L's or zlib's, which release the GIL: the worker threads checksum side by side)."""
     layout, n, crcs = _layout(cfg), cfg.chunk_len(k), []
     for name, (dtype, shape) in _COLUMNS.items():
         arr = np.ascontiguousarray(out[name], dtype=dtype)
@@ -552,7 +551,7 @@ def _write_chunk(fd: int, cfg: GenerateConfig, k: int, out: dict) -> list[int]:
             raise InputError(f"chunk {k}: field {name!r} has shape {arr.shape}, "
                              f"expected {(n, *shape)}")  # fmt: skip
         pwrite_all(fd, arr, layout.offset(name, k * cfg.chunk_size))
-        crcs.append(zlib.crc32(arr))
+        crcs.append(crc32(arr))
     return crcs
 
 

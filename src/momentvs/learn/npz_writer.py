@@ -16,13 +16,17 @@ import io
 import os
 import struct
 import zipfile
-import zlib
 
 import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["NpzLayout", "crc32_combine", "pread_crc32", "pwrite_all"]
+__all__ = ["NpzLayout", "crc32", "crc32_combine", "pread_crc32", "pwrite_all"]
+
+try:  # ISA-L's CRC-32 (the same checksum, 3x zlib's speed with carry-less multiplies)
+    from isal.isal_zlib import crc32
+except ImportError:  # pragma: no cover - isal is a dependency; zlib gives the same values
+    from zlib import crc32
 
 _POLY = 0xEDB88320  # CRC-32 (zip, zlib), bit-reflected
 _U32, _U16 = 0xFFFFFFFF, 0xFFFF
@@ -102,7 +106,7 @@ def pread_crc32(fd: int, offset: int, length: int, piece: int = 1 << 23) -> int:
         data = os.pread(fd, min(piece, length), offset)
         if not data:
             break
-        crc = zlib.crc32(data, crc)
+        crc = crc32(data, crc)
         offset, length = offset + len(data), length - len(data)
     return crc
 
@@ -188,7 +192,7 @@ class NpzLayout:
         entries, pos = [], self.size
         for name in self.columns:
             head = self.headers[name]
-            crc, total = zlib.crc32(head), len(head)
+            crc, total = crc32(head), len(head)
             for c, length in crcs[name]:
                 crc, total = crc32_combine(crc, c, length), total + length
             if total != len(head) + self.n * self.row_bytes(name):
@@ -199,7 +203,7 @@ class NpzLayout:
             buf = io.BytesIO()
             np.lib.format.write_array(buf, np.asarray(arr), allow_pickle=False)
             body = buf.getvalue()
-            crc = zlib.crc32(body)
+            crc = crc32(body)
             pwrite_all(fd, _local_header(self._arc(name), crc, len(body)) + body, pos)
             entries.append(_central_entry(self._arc(name), crc, len(body), pos))
             pos += _local_size(self._arc(name)) + len(body)
