@@ -463,3 +463,16 @@ def test_plate_spans_kernel_equals_numpy_and_does_not_depend_on_the_box():
         strict = np.all(side > 1e-9, axis=-1) | np.all(side < -1e-9, axis=-1)
         outside = np.any(side > 1e-9, axis=-1) & np.any(side < -1e-9, axis=-1)
         assert not np.any(strict & ~inside) and not np.any(outside & inside)
+
+
+def test_a_plate_that_is_not_convex_is_drawn_whole():
+    from momentvs.sim.targets import Target
+
+    square = [[-50, -50], [-10, -50], [-10, -10], [-50, -10]]
+    ell = [[-60, -60], [60, -60], [60, 0], [0, 0], [0, 60], [-60, 60]]  # the square sits in it
+    t = Target.from_dict({"outline_mm": square, "colour": [200, 30, 30],
+                          "plate": {"outline_mm": ell, "colour": [235, 235, 230]}})  # fmt: skip
+    a, b = Renderer(t, K), Renderer(t, K)
+    T = camera_from_target(desired_camera_pose())
+    frame = a.render(T, clip_margin=8)
+    assert a.last_clip is None and np.array_equal(frame, b.render(T))

@@ -615,7 +615,8 @@ class Renderer:
         grown by this many pixels (at least the blur's reach), where only that region will be
         read (data sets, with the pipeline's ``hint``); its pixels are those of the full frame
         (tested) and the rest of ``out`` is left as it was. ``last_clip`` is then that box, or
-        None when the frame was drawn whole because the region is not inside the plate.
+        None when the frame was drawn whole (a plate that is not convex, far out of view or not
+        drawn, no silhouette in the frame).
 
         Raises InputError if the silhouette is behind the camera. The plate is clipped at the
         camera plane; a target outside the field of view gives a frame of plate and table.
@@ -688,13 +689,14 @@ class Renderer:
         else:
             colour, plate_colour = self.target.colour, self.target.plate_colour
         drawn = len(puv) >= 3 and pbox[2] > pbox[0] and pbox[3] > pbox[1]
-        if clip_margin is not None and fast and drawn and not far and _nonempty(tbox):
+        clippable = fast and drawn and not far and self._plate_convex and _nonempty(tbox)
+        if clip_margin is not None and clippable:
             g = max(int(clip_margin), blur_pad)
             clip = (max(tbox[0] - g, 0), max(tbox[1] - g, 0), min(tbox[2] + g, w),
                     min(tbox[3] + g, h))  # fmt: skip
             self._dirty = None  # out no longer holds a whole frame
             self.last_clip = clip
-            if self._plate_convex and kern.box_inside(puv, len(puv), np.array(clip)):
+            if kern.box_inside(puv, len(puv), np.array(clip)):
                 self._render_region(out, kern, uv, tbox, clip, blur_pad, colour, plate_colour)
             else:
                 self._render_clipped(out, kern, uv, puv, pbox, tbox, clip, blur_pad, colour,
