@@ -4,7 +4,8 @@ Measured for the shipped model (or ``model`` given): the network alone on one vi
 (inputs + forward pass, numpy), and the servo feature set's ``measure`` (network + PBVS error
 and interaction matrix), the per-frame cost the servo loop pays on top of the image pipeline;
 and the refinement with the exact moment model (:mod:`momentvs.learn.dnn_refine`, used by
-``evaluate dnn``, not by the servo loop) per sample in a batch of 10,000 and for one view.
+``evaluate dnn``, not by the servo loop) per sample in a batch of 10,000 and for one view
+(compiled, and the batched numpy path on one sample).
 """
 
 from __future__ import annotations
@@ -46,7 +47,9 @@ def main(model=None, n: int = 2000) -> dict:
     if mdl.refiner is not None:
         m, mu = view.moments.m[None], view.moments.mu[None]
         p = mdl.predict(m, mu)
-        out["refine_one_us"] = _per_call_us(lambda: mdl.refiner.refine(p, m, mu), n // 20)
+        out["refine_one_us"] = _per_call_us(lambda: mdl.refiner.refine_one(p[0], view.moments),
+                                            n // 4)  # fmt: skip
+        out["refine_one_numpy_us"] = _per_call_us(lambda: mdl.refiner.refine(p, m, mu), n // 20)
         mb, mub, pb = (np.repeat(a, 10000, axis=0) for a in (m, mu, p))
         out["refine_batch_us"] = _per_call_us(lambda: mdl.refiner.refine(pb, mb, mub), 1) / 1e4
     print(f"model {mdl.path} ({mdl.config.inputs}, shared {mdl.config.shared}, "
@@ -56,8 +59,9 @@ def main(model=None, n: int = 2000) -> dict:
           f"(target <= 200 us)")  # fmt: skip
     if "refine_one_us" in out:
         print(f"refinement ({mdl.refiner.iterations} Gauss-Newton steps): "
-              f"{out['refine_batch_us']:.1f} us a sample in a batch, "
-              f"{out['refine_one_us']:.0f} us for one view")  # fmt: skip
+              f"{out['refine_batch_us']:.1f} us a sample in a batch; one view "
+              f"{out['refine_one_us']:.0f} us compiled, {out['refine_one_numpy_us']:.0f} us "
+              f"batched numpy")  # fmt: skip
     return out
 
 

@@ -114,3 +114,20 @@ def test_cli_fits_and_evaluates_with_and_without_refinement(realistic, tmp_path)
     assert not json.loads(r.output)["refined"]
     r = runner.invoke(app, ["train", "dnn-refine", str(folder), "--data", str(tmp_path / "no.npz")])
     assert r.exit_code == 2 and r.output.startswith("error:")
+
+
+def test_one_view_compiled_refinement_equals_the_batched_one(realistic):
+    from momentvs.moments import Moments
+
+    model = load_model()
+    m, mu = realistic["m"][:40], realistic["mu"][:40]
+    batch = model.predict(m, mu, refine=True)
+    one = np.array([model.predict_moments(Moments(m[i], mu[i], 5), refine=True)
+                    for i in range(40)])  # fmt: skip
+    err = one - batch
+    err[:, 3] = (err[:, 3] + 180) % 360 - 180
+    assert np.abs(err).max() < 1e-6
+    plain = model.predict_moments(Moments(m[0], mu[0], 5))
+    assert np.allclose(plain, model.predict(m[:1], mu[:1])[0]) and not np.allclose(plain, one[0])
+    with pytest.raises(InputError, match=r"shape \(6,\)"):
+        model.refiner.refine_one(np.zeros(5), Moments(m[0], mu[0], 5))

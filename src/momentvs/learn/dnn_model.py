@@ -280,14 +280,19 @@ class DNNModel:
             pose = self.refiner.refine(pose, m, mu)
         return pose
 
-    def predict_moments(self, moments) -> np.ndarray:
-        """Pose (6,) of one view's :class:`~momentvs.moments.Moments` (the servo loop's)."""
+    def predict_moments(self, moments, refine: bool = False) -> np.ndarray:
+        """Pose (6,) of one view's :class:`~momentvs.moments.Moments` (the servo loop's);
+        ``refine``: then refined (:meth:`~.dnn_refine.Refiner.refine_one`) where the model has
+        a refinement."""
         try:
             x = input_vector(moments, self.input_names)
         except ZeroDivisionError:
             raise InputError("degenerate moments (zero area or invariant denominator)") from None
         y = self.forward_normalized((x - self.x_mean) * self._inv_x_std)
-        return pose_from_output(y * self.y_std + self.y_mean, self.config.rotation)
+        pose = pose_from_output(y * self.y_std + self.y_mean, self.config.rotation)
+        if refine and self.refiner is not None:
+            pose = self.refiner.refine_one(pose, moments)
+        return pose
 
     # -- compatibility -----------------------------------------------------------------------
 

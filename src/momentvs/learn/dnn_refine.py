@@ -32,7 +32,7 @@ import numpy as np
 from ..camera import camera_preset
 from ..errors import InputError
 from ..geometry import pose_from_thesis
-from .dnn_inputs import INPUT_SETS, input_matrix
+from .dnn_inputs import INPUT_SETS, input_matrix, input_vector
 
 __all__ = ["FEATURES", "REFINE_FILE", "Refiner", "fit_refiner", "load_refiner"]
 
@@ -41,6 +41,7 @@ VERSION = 1
 REFINE_FILE = "refine.json"
 #: The measured features: m00, centroid, the scale-normalized central moments of order 2-5.
 FEATURES = ("m00", "xg", "yg") + tuple(n for n in INPUT_SETS["extended"] if n.startswith("eta"))
+_PQ = np.array([(int(n[3]), int(n[4])) for n in FEATURES[3:]], dtype=np.int64)  # eta's p, q
 #: Forward-difference steps of the Jacobian (mm, deg).
 STEPS = (0.01, 0.01, 0.01, 0.001, 0.001, 0.001)
 _ARRAYS = {"bias": (len(FEATURES),), "weight": (len(FEATURES), len(FEATURES)), "prior": (6, 6),
@@ -77,6 +78,7 @@ class Refiner:
         from .sampler import PoseSampler
 
         self._view = PoseSampler(self.target, camera_preset(self.camera), self.target_pose)
+        self._outline = np.ascontiguousarray(self._view.target.outline, dtype=float)
 
     def exact_features(self, poses: np.ndarray) -> np.ndarray:
         """Features (N, 21) of the exact moments seen from poses (N, 6) (mm, deg)."""
@@ -108,6 +110,19 @@ class Refiner:
             p = p + np.linalg.solve(H, g[..., None])[..., 0]
         p[:, 3] = np.mod(p[:, 3], 360.0)
         return p
+
+    def refine_one(self, p_dnn, moments) -> np.ndarray:
+        """The refined pose (6,) of one view: the network's ``p_dnn`` (6,) and the view's
+        :class:`~momentvs.moments.Moments`, in one compiled call (:mod:`.refine_kernel`; equal
+        to :meth:`refine` to rounding, about 25 times faster for a single view)."""
+        from .refine_kernel import refine_one
+
+        p0 = np.asarray(p_dnn, dtype=float)
+        if p0.shape != (6,):
+            raise InputError(f"the pose to refine must have shape (6,), got {p0.shape}")
+        f = input_vector(moments, FEATURES)
+        return refine_one(p0, f, self.bias, self.weight, self.prior, self._outline,
+                          self.target_pose, _PQ, np.asarray(STEPS), int(self.iterations))  # fmt: skip
 
     def to_json(self) -> dict:
         return {"format": FORMAT, "version": VERSION, "features": list(FEATURES),
