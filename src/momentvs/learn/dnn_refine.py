@@ -121,8 +121,8 @@ class Refiner:
         if p0.shape != (6,):
             raise InputError(f"the pose to refine must have shape (6,), got {p0.shape}")
         f = input_vector(moments, FEATURES)
-        return refine_one(p0, f, self.bias, self.weight, self.prior, self._outline,
-                          self.target_pose, _PQ, np.asarray(STEPS), int(self.iterations))  # fmt: skip
+        args = (self.bias, self.weight, self.prior, self._outline, self.target_pose, _PQ)
+        return refine_one(p0, f, *args, np.asarray(STEPS), int(self.iterations))
 
     def to_json(self) -> dict:
         return {"format": FORMAT, "version": VERSION, "features": list(FEATURES),
