@@ -761,7 +761,8 @@ def _compute(cfg: GenerateConfig, todo: list[int], files: tuple[str, str], worke
         bufs = queue.SimpleQueue()
         for _ in range(min(workers, len(todo))):
             bufs.put(empty_outputs(cfg.chunk_len(0)))  # chunk 0 is the longest
-        jobs = [(cfg, k, *files, 1, bufs) for k in todo]
+        # one kernel thread a chunk; the last chunk takes all: it would otherwise run alone
+        jobs = [(cfg, k, *files, workers if k == todo[-1] else 1, bufs) for k in todo]
     else:
         jobs = [(cfg, k, *files, None, None) for k in todo]
     threads = ThreadPoolExecutor(workers, "dataset") if parallel and cfg.mode == "exact" else None
