@@ -39,6 +39,7 @@ from collections.abc import Callable, Iterable
 import numpy as np
 
 from . import jet
+from .compiled import lazy_kernel
 from .errors import InputError
 from .geometry import wrap_angle
 from .interaction import as_plane, central_interaction_t, raw_interaction_t
@@ -89,13 +90,7 @@ _KERNEL: list = []
 
 def _interaction_kernel():
     """:func:`momentvs.interaction_kernel.compute` (numba, imported on first use), or None."""
-    if not _KERNEL:
-        try:
-            from .interaction_kernel import compute
-        except ImportError:  # pragma: no cover - numba is a dependency
-            compute = None
-        _KERNEL.append(compute)
-    return _KERNEL[0]
+    return lazy_kernel(_KERNEL, "momentvs.interaction_kernel", "compute")
 
 
 class FeatureContext:

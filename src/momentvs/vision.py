@@ -40,6 +40,7 @@ import cv2
 import numpy as np
 
 from .camera import Intrinsics, camera_preset
+from .compiled import lazy_kernel
 from .errors import InputError
 from .moments import Moments, coverage_moments, mask_moments
 
@@ -185,13 +186,7 @@ _KERNEL: list = []
 def _block_moments():
     """:func:`momentvs.sim.raster.block_moments`, imported (with numba) on first use; None
     without numba."""
-    if not _KERNEL:
-        try:
-            from .sim.raster import block_moments
-        except ImportError:  # pragma: no cover - numba is a dependency
-            block_moments = None
-        _KERNEL.append(block_moments)
-    return _KERNEL[0]
+    return lazy_kernel(_KERNEL, "momentvs.sim.raster", "block_moments")
 
 
 _COVERAGE: list = []
@@ -199,13 +194,7 @@ _COVERAGE: list = []
 
 def _coverage_kernel():
     """:func:`momentvs.sim.raster.coverage_block_moments` (numba, on first use), or None."""
-    if not _COVERAGE:
-        try:
-            from .sim.raster import coverage_block_moments
-        except ImportError:  # pragma: no cover - numba is a dependency
-            coverage_block_moments = None
-        _COVERAGE.append(coverage_block_moments)
-    return _COVERAGE[0]
+    return lazy_kernel(_COVERAGE, "momentvs.sim.raster", "coverage_block_moments")
 
 
 def _resolve_intrinsics(intrinsics) -> Intrinsics:

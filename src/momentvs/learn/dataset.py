@@ -437,7 +437,8 @@ def _render_samples(renderer, pipe, T, target_pose, whole: bool = False):
     area = np.zeros(n)
     reason = np.zeros(n, np.uint8)
     frame = np.empty(renderer.shape, np.uint8)
-    Tt = None if np.array_equal(target_pose, DEFAULT_TARGET_POSE) else target_pose  # checked
+    # the default target pose as None: the renderer uses its own copy, checked once
+    Tt = None if np.array_equal(target_pose, DEFAULT_TARGET_POSE) else target_pose
     clip = pipe.config.roi_margin_px + 4  # the ring lies at most 3 px beyond the ROI's mask
     gen = renderer.rng.bit_generator if renderer.draws_random else None
     for i in range(n):

@@ -121,7 +121,7 @@ def evaluate_model(model, ds, refine: bool = True) -> dict:
     actual = np.asarray(ds["pose"], float)[ok]
     pred = model.predict_inputs(X[ok])
     refined = refine and model.refiner is not None
-    network = mae_tables(actual, pred)
+    network = mae_tables(actual, pred) if refined else None
     if refined:
         pred = model.refiner.refine(pred, ds["m"][ok], ds["mu"][ok])
     out = mae_tables(actual, pred)

@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from ..camera import Intrinsics, camera_preset, plane_coefficients
+from ..compiled import lazy_kernel
 from ..errors import InputError
 from ..geometry import pose_from_thesis, pose_to_matrix
 from ..moments import Moments, polygon_moments
@@ -320,13 +321,7 @@ def _kernels():
 
     Imported on the first frame: importing the renderer does not import numba.
     """
-    if not _KERNELS:
-        try:
-            from . import raster
-        except ImportError:  # pragma: no cover - numba is a dependency
-            raster = None
-        _KERNELS.append(raster)
-    return _KERNELS[0]
+    return lazy_kernel(_KERNELS, "momentvs.sim.raster")
 
 
 def _clip_near(pts: np.ndarray) -> np.ndarray:
