@@ -24,9 +24,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from momentvs.learn.clean import clean
-from momentvs.learn.dataset import GenerateConfig, compute_chunk, generate, load_dataset
-from momentvs.learn.exact_kernel import default_threads
+from momentvs.datasets.clean import clean
+from momentvs.datasets.exact_kernel import default_threads
+from momentvs.datasets.generate import GenerateConfig, compute_chunk, generate
+from momentvs.datasets.store import load_dataset
 
 THESIS_BYTES_PER_SAMPLE = 405e6 / 434528
 

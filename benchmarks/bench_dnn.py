@@ -3,7 +3,7 @@
 Measured for the shipped model (or ``model`` given): the network alone on one view's moments
 (inputs + forward pass, numpy), and the servo feature set's ``measure`` (network + PBVS error
 and interaction matrix), the per-frame cost the servo loop pays on top of the image pipeline;
-and the refinement with the exact moment model (:mod:`momentvs.learn.dnn_refine`, used by
+and the refinement with the exact moment model (:mod:`momentvs.learn.dnn.refine`, used by
 ``evaluate dnn``, not by the servo loop) per sample in a batch of 10,000 and for one view
 (compiled, and the batched numpy path on one sample).
 """
@@ -28,10 +28,10 @@ def _per_call_us(fn, n: int) -> float:
 
 def main(model=None, n: int = 2000) -> dict:
     """Print and return microseconds per frame (best of 5 rounds of ``n`` calls)."""
-    from momentvs.control.feature_sets import FEATURE_SETS, DNNFeatureSet
     from momentvs.geometry import pose_from_thesis
-    from momentvs.learn.dnn_model import load_model
-    from momentvs.sim.render import camera_from_target, exact_moments
+    from momentvs.learn.dnn.model import load_model
+    from momentvs.servo.feature_sets import FEATURE_SETS, DNNFeatureSet
+    from momentvs.sim.truth import camera_from_target, exact_moments
 
     mdl = load_model(model)
     view = exact_moments(camera_from_target(pose_from_thesis(314.05, 37.05, 413.32, 166.21,

@@ -2,7 +2,7 @@
 
 Run: ``python benchmarks/bench_function.py [--epochs K] [--n N] [--full] [--no-baseline]``.
 Generates ``N`` (default 400,000) exact training samples and N/10 validation samples, then times
-``K`` (default 3) full epochs of :func:`~momentvs.learn.function_features.train` (cost function
+``K`` (default 3) full epochs of :func:`~momentvs.learn.function.features.train` (cost function
 I, one thread, the whole set a step, plus the validation pass) and extrapolates to 500 epochs
 (target <= 600 s). The baseline, timed in the same process on the same data, is a faithful copy
 of the training step this module replaced (the per-term closed form in float32 with its
@@ -27,7 +27,7 @@ def legacy_inputs(model, mu, L_mu):
     """Inputs of the replaced closed form (float32)."""
     import torch
 
-    from momentvs.learn.function_features import _POS, _SIG
+    from momentvs.learn.function.features import _POS, _SIG
 
     sc = torch.tensor(model.structure.scales, dtype=mu.dtype)
     x, Lx = mu / sc, L_mu / sc[:, None]
@@ -100,7 +100,7 @@ def legacy_epoch_seconds(tr, va, steps: int = 2) -> float:
     """Seconds of one epoch (one full-batch Adam step + validation) of the replaced code."""
     import torch
 
-    from momentvs.learn.function_features import (
+    from momentvs.learn.function.features import (
         CostWeights,
         FunctionFeature,
         FunctionStructure,
@@ -138,8 +138,9 @@ def legacy_epoch_seconds(tr, va, steps: int = 2) -> float:
 def main(argv: list[str] | None = None) -> dict[str, float]:
     import torch
 
-    from momentvs.learn.dataset import generate, load_dataset
-    from momentvs.learn.function_features import TrainConfig, _kernels, prepare, train
+    from momentvs.datasets.generate import generate
+    from momentvs.datasets.store import load_dataset
+    from momentvs.learn.function.features import TrainConfig, _kernels, prepare, train
 
     argv = sys.argv[1:] if argv is None else argv
     k = EPOCHS if "--full" in argv else 3

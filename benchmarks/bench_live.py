@@ -15,7 +15,7 @@ import subprocess
 import sys
 from dataclasses import replace
 
-from momentvs.cli_servo import LiveOptions, run_live
+from momentvs.cli.servo import LiveOptions, run_live
 
 TARGET_MS = 3.0
 

@@ -6,7 +6,8 @@ import time
 
 import numpy as np
 
-from momentvs.robot import sample_workspace_poses, solve_ik, vp6242
+from momentvs.datasets.sampler import sample_workspace_poses
+from momentvs.robot import solve_ik, vp6242
 
 
 def _median_time(fn, items) -> float:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 
-from momentvs.control.experiments import POSES_MM_DEG, SimConfig, run_sim
+from momentvs.experiments.runs import POSES_MM_DEG, SimConfig, run_sim
 
 
 def main(duration_s: float = 100.0, method: str = "liu") -> dict:

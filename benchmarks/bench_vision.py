@@ -22,16 +22,10 @@ import momentvs.sim.render as render_module
 from momentvs.camera import camera_preset
 from momentvs.geometry import pose_from_thesis
 from momentvs.moments import mask_moments
-from momentvs.sim.render import (
-    Renderer,
-    _bounds,
-    _box,
-    _coverage8,
-    camera_from_target,
-    desired_camera_pose,
-    project_outline,
-)
-from momentvs.vision import ImagePipeline, PipelineConfig
+from momentvs.setup.lab import desired_pose
+from momentvs.sim.render import Renderer, _bounds, _box, _coverage8
+from momentvs.sim.truth import camera_from_target, project_outline
+from momentvs.vision.pipeline import ImagePipeline, PipelineConfig
 
 
 def _median_us(fn, n: int = 300, warmup: int = 10) -> float:
@@ -95,7 +89,7 @@ def main() -> None:
     K720 = camera_preset("d415-1280x720")
     target = "pin"
     cfg = PipelineConfig.for_target(target)
-    frame720 = Renderer(target, K720).render(camera_from_target(desired_camera_pose()))
+    frame720 = Renderer(target, K720).render(camera_from_target(desired_pose()))
     pipe = ImagePipeline(cfg, K720)
     res = pipe.process(frame720)
     assert res.valid, res.reason

@@ -6,10 +6,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from momentvs.cli_dataset import dataset_app
-from momentvs.geometry import look_at, pose_to_thesis
-from momentvs.learn import PoseSampler, load_dataset
-from momentvs.learn.clean import (
+from momentvs.cli.dataset import dataset_app
+from momentvs.datasets.clean import (
     clean,
     dbscan_noise,
     feature_matrix,
@@ -17,15 +15,17 @@ from momentvs.learn.clean import (
     standardize,
     tukey_quartiles,
 )
-from momentvs.learn.dataset import (
+from momentvs.datasets.generate import exact_samples
+from momentvs.datasets.sampler import UP, PoseSampler
+from momentvs.datasets.store import (
     FORMAT,
     REASONS,
     SCHEMA_VERSION,
     Dataset,
-    exact_samples,
+    load_dataset,
     save_dataset,
 )
-from momentvs.learn.sampler import UP
+from momentvs.geometry import look_at, pose_to_thesis
 
 
 def _trajectory_dataset(n_goals=30, steps=100, seed=0) -> Dataset:

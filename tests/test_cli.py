@@ -147,7 +147,7 @@ def test_installed_entry_point_runs():
 
 
 def test_demo_runs_and_reports_the_finite_difference_check(monkeypatch):
-    import momentvs.demo as demo
+    import momentvs.cli.demo as demo
 
     monkeypatch.setattr(demo, "DEMO_DURATION_S", 1.0)  # the comparison itself: a short run
     monkeypatch.setattr(demo, "DEMO_POSES", ("A",))
@@ -168,7 +168,8 @@ def test_importing_the_core_does_not_import_torch_or_cv2():
 
 def test_features_of_a_rendered_rgb_frame_use_the_image_pipeline(tmp_path):
     from momentvs.geometry import pose_from_thesis
-    from momentvs.sim.render import Renderer, camera_from_target, exact_moments
+    from momentvs.sim.render import Renderer
+    from momentvs.sim.truth import camera_from_target, exact_moments
 
     T_base_cam = pose_from_thesis(314.05, 37.05, 413.32, 166.21, -11.40, -16.25)  # pose A
     rgb = Renderer("pin", "d415-640x480").render(camera_pose=T_base_cam)

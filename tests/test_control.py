@@ -3,30 +3,23 @@
 import numpy as np
 import pytest
 
-from momentvs.control import (
-    LIU_GAINS,
-    TABLE_5_11_LIU_GAINS,
-    AdaptiveGain,
-    IBVSLaw,
-    feature_error,
-    get_feature_set,
-    pinv,
-    saturate,
-)
-from momentvs.control.feature_sets import rotation_log, theta_u_interaction
-from momentvs.control.metrics import converged, pose_error_mm_deg
 from momentvs.errors import InputError
 from momentvs.geometry import pose_from_thesis, se3_exp, so3_exp
-from momentvs.sim.render import (
-    camera_from_target,
-    desired_camera_pose,
-    exact_moments,
-    project_outline,
+from momentvs.servo.feature_sets import (
+    LIU_GAINS,
+    TABLE_5_11_LIU_GAINS,
+    get_feature_set,
+    rotation_log,
+    theta_u_interaction,
 )
+from momentvs.servo.law import AdaptiveGain, IBVSLaw, feature_error, pinv, saturate
+from momentvs.servo.metrics import converged, pose_error_mm_deg
+from momentvs.setup.lab import desired_pose
 from momentvs.sim.targets import load_target
+from momentvs.sim.truth import camera_from_target, exact_moments, project_outline
 
 TARGET = load_target("pin")
-T_DESIRED = desired_camera_pose()
+T_DESIRED = desired_pose()
 DESIRED_MM_DEG = np.array([307.5, 0.0, 300.0, 180.0, 0.0, 0.0])
 
 
@@ -207,9 +200,9 @@ def test_converges_from_small_offset(name, budget):
 
 
 def test_dnn_plane_estimator_is_close_to_the_true_plane():
-    from momentvs.control.feature_sets import DNNPlaneEstimator
-    from momentvs.learn.sampler import PoseSampler
-    from momentvs.sim.render import camera_from_target, exact_moments
+    from momentvs.datasets.sampler import PoseSampler
+    from momentvs.servo.feature_sets import DNNPlaneEstimator
+    from momentvs.sim.truth import camera_from_target, exact_moments
 
     est = DNNPlaneEstimator()
     T, _ = PoseSampler().sample(40, np.random.default_rng(5))

@@ -10,17 +10,17 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from momentvs.cli_dataset import dataset_app
+from momentvs.cli.dataset import dataset_app
+from momentvs.datasets.generate import exact_samples, generate
+from momentvs.datasets.info import summarize
+from momentvs.datasets.sampler import PoseSampler, thesis_poses
+from momentvs.datasets.split import random_split, thesis_split
+from momentvs.datasets.store import SCHEMA_VERSION, concat, load_dataset, save_dataset
 from momentvs.errors import InputError
 from momentvs.geometry import invert, pose_to_thesis
-from momentvs.learn import SCHEMA_VERSION, PoseSampler, generate, load_dataset
-from momentvs.learn.dataset import concat, exact_samples, save_dataset
-from momentvs.learn.info import summarize
-from momentvs.learn.sampler import thesis_poses
-from momentvs.learn.split import random_split, thesis_split
 from momentvs.moments import polygon_moments
+from momentvs.setup.reference import TABLES_PATH as TABLES
 
-TABLES = Path(__file__).resolve().parents[1] / ".." / "shared" / "reference" / "thesis_tables.json"
 runner = CliRunner()
 
 
@@ -173,7 +173,7 @@ def _order_scaled_error(a, b):
 
 
 def test_compiled_exact_path_equals_the_numpy_reference():
-    from momentvs.learn.dataset import GenerateConfig, compute_chunk
+    from momentvs.datasets.generate import GenerateConfig, compute_chunk
 
     cfg = GenerateConfig(5000, 11, "d415-640x480", "pin", "clean", "exact", 5000)
     ref = compute_chunk(cfg, 0, reference=True)
@@ -192,8 +192,8 @@ def test_compiled_exact_path_equals_the_numpy_reference():
 
 
 def test_compiled_exact_fields_of_given_poses_and_threads(sampler):
-    from momentvs.learn.dataset import MIN_AREA_PX
-    from momentvs.learn.exact_kernel import exact_fields, sample_exact
+    from momentvs.datasets.exact_kernel import exact_fields, sample_exact
+    from momentvs.datasets.generate import MIN_AREA_PX
 
     T, _ = sampler.sample(203, np.random.default_rng(4))  # not a multiple of the lanes
     T[1, :3, 3] += T[1, :3, 0] * 0.5  # out of view
@@ -220,8 +220,8 @@ def test_compiled_exact_fields_of_given_poses_and_threads(sampler):
 
 
 def test_sampled_fields_equal_the_fields_of_the_sampled_poses(sampler):
-    from momentvs.learn.dataset import MIN_AREA_PX
-    from momentvs.learn.exact_kernel import empty_outputs, exact_fields, sample_exact
+    from momentvs.datasets.exact_kernel import empty_outputs, exact_fields, sample_exact
+    from momentvs.datasets.generate import MIN_AREA_PX
 
     for seed, n, threads in [(1, 9000, 1), (2, 4100, 2), (3, 31, 2), (4, 0, 1)]:
         T, fields, rejected = sample_exact(sampler, n, np.random.default_rng(seed), MIN_AREA_PX,
@@ -241,7 +241,7 @@ def test_importing_momentvs_does_not_import_numba():
     import subprocess
     import sys
 
-    code = ("import sys, momentvs, momentvs.learn.dataset, momentvs.cli; "
+    code = ("import sys, momentvs, momentvs.datasets.generate, momentvs.cli; "
             "assert 'numba' not in sys.modules, 'numba imported'")  # fmt: skip
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
@@ -294,8 +294,8 @@ def test_resume_after_interruption_and_partial_chunk(tmp_path):
 
 
 def _layout_offset(n, name, row):
-    from momentvs.learn.dataset import _COLUMNS
-    from momentvs.learn.npz_writer import NpzLayout
+    from momentvs.datasets.generate import _COLUMNS
+    from momentvs.datasets.npz_writer import NpzLayout
 
     return NpzLayout(_COLUMNS, n).offset(name, row)
 
@@ -317,7 +317,7 @@ def test_interrupted_thread_pool_records_its_finished_chunks(tmp_path):
 def test_generated_file_is_a_zip64_npz_with_good_crcs(exact_file):
     import struct
 
-    from momentvs.learn.dataset import _COLUMNS
+    from momentvs.datasets.generate import _COLUMNS
 
     with zipfile.ZipFile(exact_file) as zf:
         assert zf.testzip() is None  # every member's CRC-32 checks
@@ -340,8 +340,8 @@ def test_generated_file_is_a_zip64_npz_with_good_crcs(exact_file):
 def test_zip64_records_place_members_beyond_4_gib(tmp_path):
     import os
 
-    from momentvs.learn.dataset import _COLUMNS
-    from momentvs.learn.npz_writer import NpzLayout
+    from momentvs.datasets.generate import _COLUMNS
+    from momentvs.datasets.npz_writer import NpzLayout
 
     n = 6_000_000  # 4.4 GiB of rows, left as a hole in a sparse file
     layout = NpzLayout(_COLUMNS, n)
@@ -365,7 +365,7 @@ def test_zip64_records_place_members_beyond_4_gib(tmp_path):
 def test_crc32_combine_equals_the_crc_of_the_concatenation():
     import zlib
 
-    from momentvs.learn.npz_writer import crc32_combine
+    from momentvs.datasets.npz_writer import crc32_combine
 
     rng = np.random.default_rng(0)
     for la, lb in [(0, 0), (0, 9), (9, 0), (1, 1), (1000, 4097), (65536, 3)]:
@@ -382,7 +382,7 @@ def test_crc32_combine_equals_the_crc_of_the_concatenation():
 def test_the_writers_crc32_is_zlibs():
     import zlib
 
-    from momentvs.learn.npz_writer import crc32
+    from momentvs.datasets.npz_writer import crc32
 
     rng = np.random.default_rng(1)
     for n in (0, 1, 15, 16, 17, 1000, 65536 + 15):

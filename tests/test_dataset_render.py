@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from momentvs.learn.dataset import GenerateConfig, compute_chunk
+from momentvs.datasets.generate import GenerateConfig, compute_chunk
 
 CASES = [("clean", "binary"), ("realistic", "binary"), ("realistic", "coverage")]
 

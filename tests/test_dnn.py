@@ -9,11 +9,12 @@ import sys
 import numpy as np
 import pytest
 
+from momentvs.datasets.generate import generate
+from momentvs.datasets.store import load_dataset, save_dataset
 from momentvs.errors import InputError
-from momentvs.learn.dataset import generate, load_dataset, save_dataset
-from momentvs.learn.dnn_eval import interaction_slopes, joint_interaction, mae_tables
-from momentvs.learn.dnn_inputs import INPUT_SETS, TABLE_5_4_RANGES, input_matrix
-from momentvs.learn.dnn_model import DNNConfig, load_model
+from momentvs.learn.dnn.evaluate import interaction_slopes, joint_interaction, mae_tables
+from momentvs.learn.dnn.inputs import INPUT_SETS, TABLE_5_4_RANGES, input_matrix
+from momentvs.learn.dnn.model import DNNConfig, load_model
 
 torch = pytest.importorskip("torch")
 
@@ -33,14 +34,14 @@ def data(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def trained(data):
-    from momentvs.learn.dnn import train_files
+    from momentvs.learn.dnn.train import train_files
 
     return train_files(data / "train.npz", data / "val.npz", TINY, data / "model", threads=1)
 
 
 def test_core_imports_no_torch():
-    code = ("import sys, momentvs, momentvs.learn, momentvs.control, momentvs.cli, "
-            "momentvs.learn.dnn_model, momentvs.learn.dnn_eval; "
+    code = ("import sys, momentvs, momentvs.learn, momentvs.servo.loop, momentvs.cli, "
+            "momentvs.learn.dnn.model, momentvs.learn.dnn.evaluate; "
             "sys.exit(1 if 'torch' in sys.modules else 0)")  # fmt: skip
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
@@ -75,7 +76,7 @@ def test_training_lowers_loss_and_writes_files(trained, data):
 
 
 def test_round_trip_identical_outputs(trained, data):
-    from momentvs.learn.dnn import to_torch
+    from momentvs.learn.dnn.train import to_torch
 
     ds = load_dataset(data / "val.npz")
     loaded = load_model(data / "model")
@@ -90,7 +91,7 @@ def test_round_trip_identical_outputs(trained, data):
 
 
 def test_deterministic_and_resumable(data):
-    from momentvs.learn.dnn import train
+    from momentvs.learn.dnn.train import train
 
     tr = load_dataset(data / "train.npz").take(np.arange(1000))
     va = load_dataset(data / "val.npz")
@@ -188,10 +189,10 @@ def test_cli_train_and_evaluate_json(data, tmp_path):
 
 
 def test_dnn_feature_set_zero_at_desired(trained, data):
-    from momentvs.control.feature_sets import FEATURE_SETS, DNNFeatureSet
     from momentvs.geometry import pose_from_thesis
-    from momentvs.sim.render import camera_from_target, exact_moments
+    from momentvs.servo.feature_sets import FEATURE_SETS, DNNFeatureSet
     from momentvs.sim.targets import load_target
+    from momentvs.sim.truth import camera_from_target, exact_moments
 
     fs = FEATURE_SETS["dnn"]
     fs = DNNFeatureSet(fs.name, fs.features, fs.gains, model_path=str(data / "model"))
@@ -210,7 +211,7 @@ def test_single_view_inputs_equal_batch(data, trained):
     from momentvs.moments import Moments
 
     ds = load_dataset(data / "val.npz")
-    from momentvs.learn.dnn_inputs import input_vector
+    from momentvs.learn.dnn.inputs import input_vector
 
     for k in range(5):
         mom = Moments(ds["m"][k], ds["mu"][k], 5)
@@ -226,16 +227,16 @@ def test_single_view_inputs_equal_batch(data, trained):
 
 
 def test_fast_pose_matrix_matches_geometry():
-    from momentvs.control.feature_sets import _thesis_pose_matrix
     from momentvs.geometry import pose_from_thesis
+    from momentvs.servo.feature_sets import _thesis_pose_matrix
 
     for p in ((314.05, 37.05, 413.32, 166.21, -11.40, -16.25), (250.0, -20, 200, 215, 30, 100)):
         np.testing.assert_allclose(_thesis_pose_matrix(p), pose_from_thesis(*p), atol=1e-12)
 
 
 def test_shipped_model_servo_converges_free_camera():
-    from momentvs.control.experiments import SimConfig, run_sim
-    from momentvs.learn.dnn_model import DEFAULT_MODEL_DIR
+    from momentvs.experiments.runs import SimConfig, run_sim
+    from momentvs.learn.dnn.model import DEFAULT_MODEL_DIR
 
     if not (DEFAULT_MODEL_DIR / "weights.npz").is_file():
         pytest.skip("no shipped model")
@@ -250,8 +251,8 @@ def test_shipped_model_servo_converges_free_camera():
 
 
 def test_reference_averages_views(trained, data):
-    from momentvs.control.feature_sets import FEATURE_SETS, DNNFeatureSet
     from momentvs.moments import Moments
+    from momentvs.servo.feature_sets import FEATURE_SETS, DNNFeatureSet
 
     base = FEATURE_SETS["dnn"]
     fs = DNNFeatureSet(base.name, base.features, base.gains, model_path=str(data / "model"))
@@ -267,12 +268,12 @@ def test_reference_averages_views(trained, data):
 
 
 def test_fast_pbvs_error_matches_reference_functions():
-    from momentvs.control.feature_sets import (
+    from momentvs.geometry import pose_from_thesis
+    from momentvs.servo.feature_sets import (
         _pbvs_error,
         rotation_log,
         theta_u_interaction,
     )
-    from momentvs.geometry import pose_from_thesis
 
     for p in ((1.0, -2, 3, 10, -20, 30), (0, 0, 0, 0, 0, 0), (5, 5, 5, 0.001, 0, 0),
               (0, 0, 0, 179.9999, 0, 0), (3, 2, 1, -120, 40, 75)):  # fmt: skip
@@ -288,7 +289,7 @@ def test_fast_pbvs_error_matches_reference_functions():
 
 def test_fine_tune_from_init_model(trained, data, tmp_path):
     """--init: starts from the model's weights and normalization, never ends worse on val."""
-    from momentvs.learn.dnn import train_files, weights_sha256
+    from momentvs.learn.dnn.train import train_files, weights_sha256
 
     base = load_model(data / "model")
     cfg = TINY.replace(epochs=2, lr=1e-3)

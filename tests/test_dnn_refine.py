@@ -11,12 +11,13 @@ import pytest
 from typer.testing import CliRunner
 
 from momentvs.cli import app
+from momentvs.datasets.generate import generate
+from momentvs.datasets.store import load_dataset
 from momentvs.errors import InputError
-from momentvs.learn.dataset import generate, load_dataset
-from momentvs.learn.dnn_eval import evaluate_model
-from momentvs.learn.dnn_model import DEFAULT_MODEL_DIR, load_model
-from momentvs.learn.dnn_refine import FEATURES, Refiner, fit_refiner, load_refiner
-from momentvs.sim.render import DEFAULT_TARGET_POSE
+from momentvs.learn.dnn.evaluate import evaluate_model
+from momentvs.learn.dnn.model import DEFAULT_MODEL_DIR, load_model
+from momentvs.learn.dnn.refine import FEATURES, Refiner, fit_refiner, load_refiner
+from momentvs.setup.lab import TARGET_POSE
 
 
 @pytest.fixture(scope="module")
@@ -31,14 +32,14 @@ def test_exact_moments_refine_to_the_true_pose(realistic):
     """Noise-free moments and a weak prior: Gauss-Newton recovers the pose from a guess that is
     mm and tenths of a degree off."""
     ref = Refiner(np.zeros(len(FEATURES)), np.eye(len(FEATURES)), 1e-9 * np.eye(6), "d415-640x480",
-                  "pin", DEFAULT_TARGET_POSE, iterations=4)  # fmt: skip
+                  "pin", TARGET_POSE, iterations=4)  # fmt: skip
     pose = np.asarray(realistic["pose"][:20], float)
     f = ref.exact_features(pose)
     scale = np.abs(f).mean(axis=0)
     ref = Refiner(np.zeros(len(FEATURES)), np.diag(1 / scale), 1e-9 * np.eye(6), "d415-640x480",
-                  "pin", DEFAULT_TARGET_POSE, iterations=4)  # fmt: skip
+                  "pin", TARGET_POSE, iterations=4)  # fmt: skip
+    from momentvs.datasets.exact_kernel import exact_fields
     from momentvs.geometry import pose_from_thesis
-    from momentvs.learn.exact_kernel import exact_fields
 
     ex = exact_fields(ref._view, pose_from_thesis(*pose.T), 0.0)
     guess = pose + np.array([2.0, -1.5, 3.0, 0.3, -0.2, 0.4])

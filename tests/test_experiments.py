@@ -7,10 +7,10 @@ import pytest
 from typer.testing import CliRunner
 
 from momentvs.cli import app
-from momentvs.control.experiments import (
+from momentvs.errors import InputError
+from momentvs.experiments.runs import (
     POSES_MM_DEG,
     SimConfig,
-    load_thesis_tables,
     load_tuned,
     random_initial_poses,
     run_sim,
@@ -18,7 +18,7 @@ from momentvs.control.experiments import (
     wilson_interval,
     with_tuned,
 )
-from momentvs.errors import InputError
+from momentvs.setup.reference import servo_metrics
 
 runner = CliRunner()
 FAST = ["--robot", "free", "--exact", "--rate", "10"]
@@ -81,12 +81,12 @@ def test_compare_tiny(tmp_path):
     assert (tmp_path / "A_liu" / "pose_error.png").is_file()
     res = json.loads((tmp_path / "compare.json").read_text())
     assert set(res["runs"]["A"]) == {"liu", "pbvs"}
-    tables = load_thesis_tables()
-    if tables is not None:  # the thesis' Liu figure sits beside ours
-        assert "30.883" in report
-        row = res["tables"]["A"][0]
-        assert (row["data"], row["dof"], row["stat"]) == ("pose_error", "x", "rms")
-        assert row["thesis_liu"] == 30.883 and set(row["ours"]) == {"liu", "pbvs"}
+    # the thesis' Liu figure (shipped Table 5.12) sits beside ours
+    assert servo_metrics()["A"]["pose_error"]["x"]["Liu"][0] == 30.883
+    assert "30.883" in report
+    row = res["tables"]["A"][0]
+    assert (row["data"], row["dof"], row["stat"]) == ("pose_error", "x", "rms")
+    assert row["thesis_liu"] == 30.883 and set(row["ours"]) == {"liu", "pbvs"}
     r = runner.invoke(app, ["compare", "--poses", "Z", *FAST])
     assert r.exit_code == 2 and r.stderr.startswith("error: ")
 
@@ -179,8 +179,8 @@ def test_chaumette_needs_an_estimated_plane_from_pose_c():
 
 
 def test_random_initial_poses_come_from_the_data_set_distribution():
+    from momentvs.datasets.sampler import PoseSampler
     from momentvs.geometry import pose_from_thesis
-    from momentvs.learn.sampler import PoseSampler
 
     poses = random_initial_poses(20, seed=3)
     assert poses == random_initial_poses(20, seed=3) and poses != random_initial_poses(20, 4)
@@ -189,10 +189,8 @@ def test_random_initial_poses_come_from_the_data_set_distribution():
 
 
 def test_poses_table_5_10():
-    tables = load_thesis_tables()
     assert POSES_MM_DEG["A"] == (314.05, 37.05, 413.32, 166.21, -11.40, -16.25)
-    if tables is not None:
-        assert set(tables) >= {"A", "B", "C"}
+    assert set(servo_metrics()) == {"A", "B", "C"}
 
 
 def test_coverage_moments_let_tahri_converge_on_clean_frames():

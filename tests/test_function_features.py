@@ -12,9 +12,10 @@ typer = pytest.importorskip("typer")
 from typer.testing import CliRunner  # noqa: E402
 
 from momentvs import compute_features, polygon_moments  # noqa: E402
-from momentvs.cli_function import evaluate_function_command, train_function_command  # noqa: E402
-from momentvs.learn import generate, load_dataset  # noqa: E402
-from momentvs.learn.function_features import (  # noqa: E402
+from momentvs.cli.function import evaluate_function_command, train_function_command  # noqa: E402
+from momentvs.datasets.generate import generate  # noqa: E402
+from momentvs.datasets.store import load_dataset  # noqa: E402
+from momentvs.learn.function.features import (  # noqa: E402
     MOMENTS,
     CostWeights,
     FunctionFeature,
@@ -226,10 +227,11 @@ def test_cli_train_and_evaluate_json(small_sets, tmp_path):
 
 
 def test_function_feature_set_sweep_and_constrained_servo(tmp_path):
-    from momentvs.control.feature_sets import FEATURE_SETS
-    from momentvs.learn.function_eval import constrained_servo, sweep, sweep_monotonicity
-    from momentvs.learn.function_features import sweep_inputs
-    from momentvs.sim.render import camera_from_target, desired_camera_pose, exact_moments
+    from momentvs.learn.function.evaluate import constrained_servo, sweep, sweep_monotonicity
+    from momentvs.learn.function.features import sweep_inputs
+    from momentvs.servo.feature_sets import FEATURE_SETS
+    from momentvs.setup.lab import desired_pose
+    from momentvs.sim.truth import camera_from_target, exact_moments
 
     _, mom, plane = sweep_inputs(3, step_deg=5.0)
     paths = []
@@ -246,7 +248,7 @@ def test_function_feature_set_sweep_and_constrained_servo(tmp_path):
         np.asarray(run["velocity"])[:, [0, 1, 2, 4, 5]] == 0
     )
     fs = replace(FEATURE_SETS["function"], models=tuple(str(p) for p in paths))
-    view = exact_moments(camera_from_target(desired_camera_pose()))
+    view = exact_moments(camera_from_target(desired_pose()))
     ref = fs.reference(view.moments, view.plane)
     s_, L_ = fs.measure(view.moments, ref)
     liu = FEATURE_SETS["liu"]
@@ -279,7 +281,7 @@ def test_fused_kernel_gradients_match_torch_autograd(small_sets):
 
 
 def test_cost_ii_is_overflow_free_and_exact_below_the_cap():
-    from momentvs.learn.function_features import penalty_ii
+    from momentvs.learn.function.features import penalty_ii
 
     w = CostWeights()
     d = torch.tensor([0.05, 1.0, 500.0, 1e5, 1e9], dtype=torch.float64, requires_grad=True)

@@ -20,11 +20,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from momentvs.cli_servo import LiveOptions, run_live
-from momentvs.control.loop import Frame
+from momentvs.cli.servo import LiveOptions, run_live
 from momentvs.errors import InputError
 from momentvs.io.robot_server import RobotServer, initial_joints
 from momentvs.robot import vp6242
+from momentvs.servo.loop import Frame
 
 SPEED = 10.0
 Q_A = initial_joints(vp6242(), "A")
@@ -296,9 +296,11 @@ def test_dry_run_over_udp_sends_nothing():
 def test_recorded_frames_folder(tmp_path):
     import cv2
 
-    from momentvs.sim.render import Renderer, camera_from_target, desired_camera_pose
+    from momentvs.setup.lab import desired_pose
+    from momentvs.sim.render import Renderer
+    from momentvs.sim.truth import camera_from_target
 
-    img = Renderer("pin", "d415-640x480").render(camera_from_target(desired_camera_pose()))
+    img = Renderer("pin", "d415-640x480").render(camera_from_target(desired_pose()))
     for i in range(6):
         cv2.imwrite(str(tmp_path / f"f{i:03d}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
     res = run_live(replace(BASE, camera=f"frames:{tmp_path}", robot="sim", method="liu",

@@ -1,10 +1,14 @@
-"""The servo loop (control/loop.py): convergence through the loop, safe stops, the log."""
+"""The servo loop (servo/loop.py): convergence through the loop, safe stops, the log."""
 
 import numpy as np
 import pytest
 
-from momentvs.control import IBVSLaw, get_feature_set
-from momentvs.control.loop import (
+from momentvs.geometry import adjoint, invert, pose_from_thesis, se3_exp
+from momentvs.moments import Moments
+from momentvs.robot import solve_ik, vp6242
+from momentvs.servo.feature_sets import get_feature_set
+from momentvs.servo.law import IBVSLaw
+from momentvs.servo.loop import (
     ExactFrameSource,
     Frame,
     FreeCameraAdapter,
@@ -15,16 +19,15 @@ from momentvs.control.loop import (
     StopReason,
     transform_screw,
 )
-from momentvs.control.metrics import converged
-from momentvs.geometry import adjoint, invert, pose_from_thesis, se3_exp
-from momentvs.moments import Moments
-from momentvs.robot import solve_ik, vp6242
-from momentvs.sim.render import Renderer, camera_from_target, desired_camera_pose, exact_moments
+from momentvs.servo.metrics import converged
+from momentvs.setup.lab import desired_pose
+from momentvs.sim.render import Renderer
 from momentvs.sim.targets import load_target
-from momentvs.vision import ImagePipeline, PipelineConfig
+from momentvs.sim.truth import camera_from_target, exact_moments
+from momentvs.vision.pipeline import ImagePipeline, PipelineConfig
 
 TARGET = load_target("pin")
-T_DESIRED = desired_camera_pose()
+T_DESIRED = desired_pose()
 DESIRED_MM_DEG = np.array([307.5, 0.0, 300.0, 180.0, 0.0, 0.0])
 OFFSET = np.array([20.0, -20.0, 20.0, 5.0, -5.0, 5.0])
 
@@ -215,7 +218,7 @@ def test_realtime_pacing_and_log_csv(tmp_path):
 
 
 def test_transform_screw_and_protocol():
-    from momentvs.control.loop import RobotAdapter
+    from momentvs.servo.loop import RobotAdapter
 
     T = pose_from_thesis(10, 20, 30, 10, 20, 30)
     v = np.array([0.1, -0.2, 0.3, 0.4, -0.5, 0.6])

@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from momentvs.control.metrics import (
+from momentvs.errors import InputError
+from momentvs.geometry import pose_from_thesis
+from momentvs.servo.metrics import (
     converged,
     dof_metrics,
     metrics_table,
@@ -13,8 +15,6 @@ from momentvs.control.metrics import (
     pose_error_mm_deg,
     time_to_converge,
 )
-from momentvs.errors import InputError
-from momentvs.geometry import pose_from_thesis
 
 
 def test_rms_max_std_by_hand():
@@ -68,7 +68,7 @@ def test_path_length_ratio():
 
 
 def test_plots_write_pngs(tmp_path):
-    from momentvs.control import plots
+    from momentvs.viz import plots
 
     t = np.linspace(0, 1, 20)
     pos = np.column_stack([t, t**2, 1 - t]) * 0.1
@@ -87,6 +87,6 @@ def test_core_does_not_import_matplotlib():
     import subprocess
     import sys
 
-    code = "import sys, momentvs.control; print('matplotlib' in sys.modules)"
+    code = "import sys, momentvs.servo.loop; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from momentvs.cli_dataset import dataset_app
+from momentvs.cli.dataset import dataset_app
+from momentvs.datasets.record import UDPRecordingRobot, record, udp_recorder
+from momentvs.datasets.store import load_dataset
 from momentvs.errors import InputError
 from momentvs.geometry import invert
 from momentvs.io.robot_server import RobotServer, initial_joints
-from momentvs.learn import load_dataset
-from momentvs.learn.record import UDPRecordingRobot, record, udp_recorder
 from momentvs.moments import polygon_moments
 from momentvs.robot import vp6242
 

@@ -6,21 +6,14 @@ import typer
 from typer.testing import CliRunner
 
 from momentvs.camera import camera_preset
-from momentvs.cli_render import render_command
+from momentvs.cli.render import render_command
 from momentvs.errors import InputError
 from momentvs.geometry import pose_from_thesis
 from momentvs.moments import mask_moments, polygon_moments
+from momentvs.setup.lab import TARGET_POSE, desired_pose
 from momentvs.sim import load_target
-from momentvs.sim.render import (
-    DEFAULT_TARGET_POSE,
-    Renderer,
-    camera_from_target,
-    coverage,
-    desired_camera_pose,
-    exact_moments,
-    project_outline,
-    render_frame,
-)
+from momentvs.sim.render import Renderer, coverage, render_frame
+from momentvs.sim.truth import camera_from_target, exact_moments, project_outline
 
 K = camera_preset("d415-640x480")
 
@@ -60,7 +53,7 @@ def test_coverage_pixel_aligned_square():
 
 
 def test_desired_pose_centroid_at_principal_point():
-    T = camera_from_target(desired_camera_pose())
+    T = camera_from_target(desired_pose())
     view = exact_moments(T, "pin")
     assert abs(float(view.moments.xg)) < 1e-12 and abs(float(view.moments.yg)) < 1e-12
     assert np.allclose(view.plane, [0, 0, 1 / 0.3], atol=1e-9)
@@ -78,7 +71,7 @@ def test_camera_pose_and_transform_agree():
     pose = pose_from_thesis(320, 15, 280, 185, -4, 30)
     r = Renderer("bracket", K)
     a = r.render(camera_pose=pose)
-    b = r.render(camera_from_target(pose, DEFAULT_TARGET_POSE))
+    b = r.render(camera_from_target(pose, TARGET_POSE))
     assert np.array_equal(a, b)
     assert a.shape == (480, 640, 3) and a.dtype == np.uint8
 
@@ -143,7 +136,7 @@ def test_out_of_view_gives_no_target():
 
 
 def test_realistic_is_deterministic_and_differs_from_clean():
-    T = camera_from_target(desired_camera_pose())
+    T = camera_from_target(desired_pose())
     a = Renderer("pin", K, "realistic", seed=7)
     b = Renderer("pin", K, "realistic", seed=7)
     fa = [a.render(T) for _ in range(3)]
@@ -335,13 +328,13 @@ def test_fast_render_equals_the_numpy_path():
             assert diff.max() <= 1 and (diff > 0).mean() < 1e-4, (name, pose)
     # a non-contiguous out buffer (rows of a wider image) takes the numpy path
     buf = np.zeros((480, 700, 3), np.uint8)[:, :640]
-    T = camera_from_target(desired_camera_pose())
+    T = camera_from_target(desired_pose())
     assert np.abs(r.render(T, out=buf).astype(int) - r.render(T)).max() <= 1
 
 
 def test_realistic_fast_path_keeps_the_profile():
     """Realistic frames: shaded, noisy plate around a freshly drawn, blurred, noisy target."""
-    T = camera_from_target(desired_camera_pose())
+    T = camera_from_target(desired_pose())
     r = Renderer("pin", K, "realistic", seed=3)
     frames = [r.render(T) for _ in range(4)]
     t = load_target("pin")
@@ -383,7 +376,7 @@ def test_incremental_rendering_equals_full_frames(profile):
 
 
 def _dataset_poses(n, seed):
-    from momentvs.learn.sampler import PoseSampler
+    from momentvs.datasets.sampler import PoseSampler
 
     T, _ = PoseSampler(load_target("pin"), K).sample(n, np.random.default_rng(seed))
     return T
@@ -422,7 +415,7 @@ def test_clip_falls_back_to_the_whole_frame_and_incremental_after_a_clip():
     r = Renderer("pin", K)
     ref = Renderer("pin", K)
     buf = np.empty(r.shape, np.uint8)
-    T = camera_from_target(desired_camera_pose())
+    T = camera_from_target(desired_pose())
     r.render(T, out=buf, clip_margin=8)
     assert r.last_clip is not None
     away = pose_from_thesis(307.5, 600, 300, 180, 0, 0)  # the target out of view: drawn whole
@@ -473,6 +466,6 @@ def test_a_plate_that_is_not_convex_is_drawn_whole():
     t = Target.from_dict({"outline_mm": square, "colour": [200, 30, 30],
                           "plate": {"outline_mm": ell, "colour": [235, 235, 230]}})  # fmt: skip
     a, b = Renderer(t, K), Renderer(t, K)
-    T = camera_from_target(desired_camera_pose())
+    T = camera_from_target(desired_pose())
     frame = a.render(T, clip_margin=8)
     assert a.last_clip is None and np.array_equal(frame, b.render(T))

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from momentvs.cli_robot import robot_app
+from momentvs.cli.robot import robot_app
+from momentvs.datasets.sampler import sample_workspace_poses
 from momentvs.errors import InputError
 from momentvs.geometry import pose_from_thesis, rotation_screw_matrix, rotz
 from momentvs.robot import (
@@ -15,7 +16,6 @@ from momentvs.robot import (
     camera_to_joint_velocity,
     ik,
     pose_error,
-    sample_workspace_poses,
     solve_ik,
     vp6242,
     vp6242_table_3_1,

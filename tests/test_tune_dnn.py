@@ -13,7 +13,8 @@ optuna = pytest.importorskip("optuna")
 
 
 def test_two_processes_share_one_sqlite_study(tmp_path):
-    from momentvs.learn.dataset import generate, load_dataset, save_dataset
+    from momentvs.datasets.generate import generate
+    from momentvs.datasets.store import load_dataset, save_dataset
 
     generate(tmp_path / "all.npz", 900, seed=9, mode="exact")
     ds = load_dataset(tmp_path / "all.npz")

@@ -8,8 +8,10 @@ from momentvs.camera import Intrinsics, camera_preset
 from momentvs.errors import InputError
 from momentvs.geometry import pose_from_thesis
 from momentvs.moments import mask_moments
-from momentvs.sim.render import Renderer, camera_from_target, desired_camera_pose, exact_moments
-from momentvs.vision import ImagePipeline, PipelineConfig, Verdict
+from momentvs.setup.lab import desired_pose
+from momentvs.sim.render import Renderer
+from momentvs.sim.truth import camera_from_target, exact_moments
+from momentvs.vision.pipeline import ImagePipeline, PipelineConfig, Verdict
 
 K = camera_preset("d415-640x480")
 RED = (200, 30, 35)
@@ -31,7 +33,7 @@ def pipe():
 
 
 def test_clean_frame_is_valid_and_accurate(pipe):
-    T = camera_from_target(desired_camera_pose())
+    T = camera_from_target(desired_pose())
     res = pipe.process(Renderer("pin", K).render(T))
     assert res.valid and res.reason is Verdict.OK and res.n_blobs == 1
     exact = exact_moments(T, "pin").moments
@@ -194,7 +196,7 @@ def test_realistic_profile_still_segments(name):
 
 
 def test_stages_of_figure_3_2(pipe):
-    frame = Renderer("pin", K).render(camera_from_target(desired_camera_pose()))
+    frame = Renderer("pin", K).render(camera_from_target(desired_pose()))
     st = pipe.stages(frame)
     assert list(st) == ["original", "segmented", "eroded", "dilated", "gray", "thresholded"]
     res = pipe.process(frame)
@@ -342,7 +344,7 @@ def test_coverage_moments_track_like_full_frames_and_fall_back_without_contrast(
 @pytest.mark.parametrize("profile", ["clean", "realistic"])
 @pytest.mark.parametrize("pixel", ["area", "point"])
 def test_compiled_coverage_moments_equal_the_numpy_reference(profile, pixel, monkeypatch):
-    import momentvs.vision as vision
+    import momentvs.vision.pipeline as vision
 
     frame = Renderer("pin", K, profile, seed=6).render(
         camera_pose=pose_from_thesis(320, 20, 350, 175, 4, 30)

@@ -5,11 +5,11 @@ The core (moments, interaction matrices, features) needs only numpy; heavy parts
 
 __version__ = "0.1.0"
 
-from .camera import CAMERA_PRESETS, Intrinsics, camera_preset  # noqa: E402
-from .errors import InputError  # noqa: E402
-from .features import EQUATIONS, FEATURE_NAMES, compute_features  # noqa: E402
-from .interaction import interaction_central, interaction_raw  # noqa: E402
-from .moments import Moments, mask_moments, point_moments, polygon_moments  # noqa: E402
+from momentvs.camera import CAMERA_PRESETS, Intrinsics, camera_preset  # noqa: E402
+from momentvs.errors import InputError  # noqa: E402
+from momentvs.features import EQUATIONS, FEATURE_NAMES, compute_features  # noqa: E402
+from momentvs.interaction import interaction_central, interaction_raw  # noqa: E402
+from momentvs.moments import Moments, mask_moments, point_moments, polygon_moments  # noqa: E402
 
 __all__ = [
     "CAMERA_PRESETS",

@@ -38,13 +38,13 @@ from collections.abc import Callable, Iterable
 
 import numpy as np
 
-from . import jet
-from .compiled import lazy_kernel
-from .errors import InputError
-from .geometry import wrap_angle
-from .interaction import as_plane, central_interaction_t, raw_interaction_t
-from .jet import Jet
-from .moments import Moments
+from momentvs import jet
+from momentvs.compiled import lazy_kernel
+from momentvs.errors import InputError
+from momentvs.geometry import wrap_angle
+from momentvs.interaction import as_plane, central_interaction_t, raw_interaction_t
+from momentvs.jet import Jet
+from momentvs.moments import Moments
 
 #: Equation of the thesis (or paper) defining each feature.
 EQUATIONS: dict[str, str] = {

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError
+from momentvs.errors import InputError
 
 __all__ = [
     "adjoint",

@@ -17,8 +17,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from .errors import InputError
-from .moments import Moments, _translate_t, batch_last, order_mask
+from momentvs.errors import InputError
+from momentvs.moments import Moments, _translate_t, batch_last, order_mask
 
 
 def as_plane(plane, batch_shape: tuple[int, ...]) -> np.ndarray:

@@ -22,8 +22,8 @@ from math import comb, factorial, isfinite
 
 import numpy as np
 
-from .camera import Intrinsics
-from .errors import InputError
+from momentvs.camera import Intrinsics
+from momentvs.errors import InputError
 
 _CHUNK = 1024  # polygons per vectorized block: keeps the working set in cache
 

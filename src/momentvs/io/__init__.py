@@ -10,6 +10,6 @@
 Optional device packages (pyrealsense2, robodk) are imported only when used.
 """
 
-from .udp import LOOPBACK, Kind, LinkStats, SimClock, StateLayout, UDPLink, parse_address
+from momentvs.io.udp import LOOPBACK, Kind, LinkStats, SimClock, StateLayout, UDPLink, parse_address
 
 __all__ = ["LOOPBACK", "Kind", "LinkStats", "SimClock", "StateLayout", "UDPLink", "parse_address"]

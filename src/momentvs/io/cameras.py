@@ -1,6 +1,6 @@
 """Frame sources for the live loop (thesis 3.3.2): RealSense D415, OpenCV, recordings, simulator.
 
-Every source is a callable returning a :class:`~momentvs.control.loop.Frame` (RGB uint8
+Every source is a callable returning a :class:`~momentvs.servo.loop.Frame` (RGB uint8
 image, capture time on the loop's clock) or ``None`` when no new frame is ready; it raises
 ``StopIteration`` when it has no more frames. Devices are read by a background thread that
 keeps only the newest frame, so a stalled camera shows up as ``None`` (the loop's stall
@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..camera import Intrinsics, camera_preset
-from ..control.loop import Frame, RenderFrameSource
-from ..errors import InputError
-from .udp import SimClock
+from momentvs.camera import Intrinsics, camera_preset
+from momentvs.errors import InputError
+from momentvs.io.udp import SimClock
+from momentvs.servo.loop import Frame, RenderFrameSource
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -59,7 +59,7 @@ class SimCamera:
     """The simulator's renderer driven by the pose the robot reports (``--camera sim``).
 
     Each call renders the view from ``robot.state().T_world_cam``
-    (:class:`~momentvs.control.loop.RenderFrameSource`: the frame also carries the exact
+    (:class:`~momentvs.servo.loop.RenderFrameSource`: the frame also carries the exact
     plane and outline points), stamped with the loop clock like a real camera's frames.
     """
 
@@ -400,7 +400,7 @@ def open_camera(
     if kind == "sim":
         if robot is None:
             raise InputError("--camera sim needs a robot whose pose drives the renderer")
-        from ..sim.render import Renderer
+        from momentvs.sim.render import Renderer
 
         return SimCamera(robot, Renderer(target, K, profile, seed=seed), clock)
     if kind == "frames":

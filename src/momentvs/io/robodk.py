@@ -2,7 +2,7 @@
 
 The thesis simulated the Denso and a D415-like camera in RoboDK. For users with RoboDK and its
 Python API (``pip install robodk``), :class:`RoboDKRobot` is a
-:class:`~momentvs.control.loop.RobotAdapter` that integrates eq. 3.2's joint rates over each
+:class:`~momentvs.servo.loop.RobotAdapter` that integrates eq. 3.2's joint rates over each
 period and moves the station's robot there (``setJoints``, degrees at this edge), and
 :class:`RoboDKCamera` is a frame source taking snapshots of a simulated 2D camera attached to
 the robot's tool (``Cam2D_Add`` / ``Cam2D_Snapshot``). The station's robot must use the joint
@@ -16,9 +16,9 @@ import math
 
 import numpy as np
 
-from ..control.loop import Frame, RobotState, StopReason
-from ..errors import InputError
-from .udp import SimClock
+from momentvs.errors import InputError
+from momentvs.io.udp import SimClock
+from momentvs.servo.loop import Frame, RobotState, StopReason
 
 __all__ = ["RoboDKCamera", "RoboDKRobot", "connect_robodk"]
 
@@ -51,7 +51,7 @@ class RoboDKRobot:
     """
 
     def __init__(self, name: str | None = None, model=None, *, rdk=None, robolink=None):
-        from ..robot import vp6242
+        from momentvs.robot import vp6242
 
         if rdk is None:
             robolink, rdk = connect_robodk()
@@ -76,7 +76,7 @@ class RoboDKRobot:
                           np.zeros(self.model.n), fault, detail)  # fmt: skip
 
     def step(self, v_cam, dt: float) -> RobotState:
-        from ..robot import camera_to_joint_velocity
+        from momentvs.robot import camera_to_joint_velocity
 
         try:
             qd = camera_to_joint_velocity(self.model, self.q, v_cam)

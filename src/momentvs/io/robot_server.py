@@ -37,8 +37,8 @@ import cv2
 import numpy as np
 import typer
 
-from ..errors import InputError
-from .udp import (
+from momentvs.errors import InputError
+from momentvs.io.udp import (
     COMMAND_KINDS,
     LOOPBACK,
     Kind,
@@ -103,7 +103,7 @@ class RobotServer:
         state_rate_hz: float = 0.0,
         log: Callable[[str], None] | None = None,
     ):
-        from ..robot import SimArm, vp6242
+        from momentvs.robot import SimArm, vp6242
 
         if command not in COMMAND_KINDS:
             raise InputError(f"unknown command {command!r}; known: {', '.join(COMMAND_KINDS)}")
@@ -186,14 +186,14 @@ class RobotServer:
     # -- physics --------------------------------------------------------------------------------
 
     def _joint_rates(self) -> np.ndarray:
-        from ..robot import camera_to_joint_velocity
+        from momentvs.robot import camera_to_joint_velocity
 
         if self._mode == "joint":
             return self._held
         if self._mode == "cartesian":
             return camera_to_joint_velocity(self.model, self.arm.q, self._held)
         # pose: move the camera towards the held pose (module docstring)
-        from ..geometry import pose_to_matrix
+        from momentvs.geometry import pose_to_matrix
 
         T = self.model.fkine(self.arm.q)
         Tc = pose_to_matrix(*self._held)
@@ -372,9 +372,9 @@ def initial_joints(model, pose: str | None = None, initial=None, q0_deg=None) ->
 
     Raises InputError for an unknown name or an unreachable pose; None when nothing is given.
     """
-    from ..control.experiments import POSES_MM_DEG
-    from ..geometry import pose_from_thesis
-    from ..robot import solve_ik
+    from momentvs.geometry import pose_from_thesis
+    from momentvs.robot import solve_ik
+    from momentvs.setup.lab import POSES_MM_DEG
 
     given = [x is not None for x in (pose, initial, q0_deg)]
     if sum(given) > 1:
@@ -427,7 +427,7 @@ def robot_server_command(
     """
     import json
 
-    from ..robot import vp6242
+    from momentvs.robot import vp6242
 
     def nums(text, what):
         try:

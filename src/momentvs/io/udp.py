@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputError
+from momentvs.errors import InputError
 
 __all__ = [
     "COMMAND_KINDS",

@@ -1,4 +1,4 @@
-"""A :class:`~momentvs.control.loop.RobotAdapter` over UDP: the vision PC's side (thesis 3.3).
+"""A :class:`~momentvs.servo.loop.RobotAdapter` over UDP: the vision PC's side (thesis 3.3).
 
 :class:`UDPRobot` sends the controller one command per control tick and reads the joint state
 it sends back (:mod:`.udp`, raw Simulink vectors or framed). In ``joint`` mode the command is
@@ -22,10 +22,18 @@ import time
 
 import numpy as np
 
-from ..control.loop import RobotState, StopReason
-from ..errors import InputError
-from ..geometry import matrix_to_pose, se3_exp
-from .udp import COMMAND_KINDS, LOOPBACK, Kind, SimClock, StateLayout, UDPLink, format_address
+from momentvs.errors import InputError
+from momentvs.geometry import matrix_to_pose, se3_exp
+from momentvs.io.udp import (
+    COMMAND_KINDS,
+    LOOPBACK,
+    Kind,
+    SimClock,
+    StateLayout,
+    UDPLink,
+    format_address,
+)
+from momentvs.servo.loop import RobotState, StopReason
 
 __all__ = ["UDPRobot"]
 
@@ -68,7 +76,7 @@ class UDPRobot:
         limit_margin: float = math.radians(0.5),
         stop_repeats: int = 3,
     ):
-        from ..robot import vp6242
+        from momentvs.robot import vp6242
 
         if command not in COMMAND_KINDS:
             raise InputError(f"unknown command {command!r}; known: {', '.join(COMMAND_KINDS)}")
@@ -148,8 +156,8 @@ class UDPRobot:
         """
         if self._M is not None or self.q is None:
             return
-        from ..geometry import rotation_screw_matrix
-        from ..robot import damped_inverse
+        from momentvs.geometry import rotation_screw_matrix
+        from momentvs.robot import damped_inverse
 
         Ts = self.model.fkine_all(self.q)
         self._T = Ts[-1]
@@ -200,7 +208,7 @@ class UDPRobot:
     def command_for(self, v_cam, dt: float) -> np.ndarray:
         """The datagram payload for the camera screw ``v_cam`` held ``dt`` s (no sending)."""
         if self.command == "joint":
-            from ..robot import scale_to_limits
+            from momentvs.robot import scale_to_limits
 
             v = np.asarray(v_cam, dtype=float)
             if v.shape != (6,) or not np.all(np.isfinite(v)):
@@ -280,9 +288,9 @@ class UDPRobot:
         ``qd = gain (q* - q)`` scaled (direction kept) into ``qd_max`` [rad/s] (default the
         model's drive limits) and held by the controller until the next command; a command
         that would drive a joint past its limit is refused as in :meth:`step`. Non-blocking:
-        the caller paces the calls (the recorder, :mod:`momentvs.learn.record`, once a frame).
+        the caller paces the calls (the recorder, :mod:`momentvs.datasets.record`, once a frame).
         """
-        from ..robot import scale_to_limits
+        from momentvs.robot import scale_to_limits
 
         if self.command != "joint":
             raise InputError("joint moves need joint commands (--command joint)")

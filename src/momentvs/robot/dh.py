@@ -17,8 +17,8 @@ from functools import cached_property
 
 import numpy as np
 
-from ..errors import InputError
-from ..geometry import invert, rotation_screw_matrix
+from momentvs.errors import InputError
+from momentvs.geometry import invert, rotation_screw_matrix
 
 __all__ = ["DHRobot", "dh_transform"]
 

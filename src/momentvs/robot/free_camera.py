@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
-from ..geometry import se3_exp
+from momentvs.errors import InputError
+from momentvs.geometry import se3_exp
 
 __all__ = ["FreeCamera"]
 

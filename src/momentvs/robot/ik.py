@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
-from ..geometry import pose_to_thesis
-from .dh import DHRobot, dh_transform
+from momentvs.errors import InputError
+from momentvs.geometry import pose_to_thesis
+from momentvs.robot.dh import DHRobot, dh_transform
 
 __all__ = [
     "IKResult",

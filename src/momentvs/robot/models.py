@@ -43,8 +43,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import rotz
-from .dh import DHRobot
+from momentvs.geometry import rotz
+from momentvs.robot.dh import DHRobot
 
 __all__ = [
     "CAMERA_MOUNT",

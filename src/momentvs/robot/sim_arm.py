@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
-from .dh import DHRobot
-from .velocity import scale_to_limits
+from momentvs.errors import InputError
+from momentvs.robot.dh import DHRobot
+from momentvs.robot.velocity import scale_to_limits
 
 __all__ = ["ArmState", "SimArm"]
 

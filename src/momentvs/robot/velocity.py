@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
-from ..geometry import rotation_screw_matrix
-from .dh import DHRobot
+from momentvs.errors import InputError
+from momentvs.geometry import rotation_screw_matrix
+from momentvs.robot.dh import DHRobot
 
 __all__ = ["camera_to_joint_velocity", "damped_inverse", "scale_to_limits"]
 

@@ -3,6 +3,12 @@
 The renderer lives in :mod:`momentvs.sim.render` (imported on demand: it needs OpenCV).
 """
 
-from .targets import DEFAULT_TARGET, Target, available_targets, load_target, segmentation_range
+from momentvs.sim.targets import (
+    DEFAULT_TARGET,
+    Target,
+    available_targets,
+    load_target,
+    segmentation_range,
+)
 
 __all__ = ["DEFAULT_TARGET", "Target", "available_targets", "load_target", "segmentation_range"]

@@ -13,8 +13,8 @@ thing that matters: a planar silhouette on a plate lying on a table.
   whose moments converge to those of the polygon.
 * Only the plate's bounding box is redrawn; the table background is cached, and the realistic
   profile's noise comes from precomputed tiles.
-* :func:`exact_moments` gives the ground truth, no pixels: Green's theorem on the projected
-  outline (:func:`~momentvs.moments.polygon_moments`) and the plane (A, B, C) of eq. 2.29.
+* :func:`momentvs.sim.truth.exact_moments` gives the ground truth, no pixels: Green's theorem
+  on the projected outline and the plane (A, B, C) of eq. 2.29.
 
 Frames are RGB ``uint8`` arrays of shape ``(H, W, 3)``. Pixel ``(u, v)`` covers the square
 ``[u - 1/2, u + 1/2] x [v - 1/2, v + 1/2]`` (pixel centres on integers, as OpenCV).
@@ -24,88 +24,34 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import NamedTuple
 
 import cv2
 import numpy as np
 
-from ..camera import Intrinsics, camera_preset, plane_coefficients
-from ..compiled import lazy_kernel
-from ..errors import InputError
-from ..geometry import pose_from_thesis, pose_to_matrix
-from ..moments import Moments, polygon_moments
-from .targets import Target, load_target
+from momentvs.camera import Intrinsics, camera_preset
+from momentvs.compiled import lazy_kernel
+from momentvs.errors import InputError
+from momentvs.geometry import pose_from_thesis
+from momentvs.setup.lab import TARGET_POSE
+from momentvs.sim.truth import camera_from_target, check_transform, resolve_target
 
 __all__ = [
     "DEFAULT_TABLE_COLOUR",
-    "DEFAULT_TARGET_POSE",
-    "DESIRED_POSE_MM_DEG",
     "PROFILES",
-    "ExactView",
     "Profile",
     "Renderer",
-    "camera_from_target",
     "coverage",
-    "desired_camera_pose",
-    "exact_moments",
-    "project_outline",
     "render_frame",
     "with_profile",
 ]
 
-#: Target frame in the robot base frame: on the table, 307.5 mm in front of the base, z up.
-DEFAULT_TARGET_POSE = pose_to_matrix(0.3075, 0.0, 0.0, 0.0, 0.0, 0.0)
-#: The thesis' desired camera pose (x, y, z mm; rx, ry, rz deg), looking straight down.
-DESIRED_POSE_MM_DEG = (307.5, 0.0, 300.0, 180.0, 0.0, 0.0)
 DEFAULT_TABLE_COLOUR = (70, 72, 78)
 _NEAR = 1e-3  # metres: geometry closer to the camera plane than this is clipped / rejected
 _SHARES = np.arange(256)[:, None] / 255.0  # the colour map's coverage levels
 _EYE4 = np.eye(4)
 _EYE4.flags.writeable = False
-_TARGET = DEFAULT_TARGET_POSE.copy()  # a private copy: checked once, here
+_TARGET = TARGET_POSE.copy()  # a private copy: checked once, here
 _TARGET.flags.writeable = False
-
-
-def desired_camera_pose() -> np.ndarray:
-    """Camera pose in the base frame at the thesis' desired pose (SI 4x4)."""
-    return pose_from_thesis(*DESIRED_POSE_MM_DEG)
-
-
-def _check_transform(T, what: str) -> np.ndarray:
-    T = np.asarray(T, dtype=float)
-    if T.shape != (4, 4) or not math.isfinite(sum(T.ravel().tolist())):  # inf - inf is NaN
-        raise InputError(f"{what} must be a finite 4x4 transform, got shape {T.shape}")
-    # plain floats: a 3x3 block is too small for numpy to pay off
-    (a, b, c, _), (d, e, f, _), (g, h, i, _), _ = T.tolist()
-    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-    gram = (  # R R^T - I, upper triangle
-        a * a + b * b + c * c - 1.0,
-        d * d + e * e + f * f - 1.0,
-        g * g + h * h + i * i - 1.0,
-        a * d + b * e + c * f,
-        a * g + b * h + c * i,
-        d * g + e * h + f * i,
-    )
-    if abs(det - 1.0) > 1e-6 or max(map(abs, gram)) > 1e-6:
-        raise InputError(f"{what} must hold a rotation matrix in its upper-left 3x3 block")
-    return T
-
-
-def camera_from_target(T_base_cam, T_base_target=None) -> np.ndarray:
-    """T_cam_target = inv(T_base_cam) @ T_base_target (default target pose on the table)."""
-    T_base_cam = _check_transform(T_base_cam, "camera pose")
-    T_bt = DEFAULT_TARGET_POSE if T_base_target is None else T_base_target
-    T_bt = _check_transform(T_bt, "target pose")
-    Rt = T_base_cam[:3, :3].T
-    out = np.empty((4, 4))
-    out[:3] = Rt @ T_bt[:3]  # [R^T R_bt | R^T t_bt], then minus R^T t_cam
-    out[:3, 3] -= Rt @ T_base_cam[:3, 3]
-    out[3] = (0.0, 0.0, 0.0, 1.0)
-    return out
-
-
-def _resolve_target(target) -> Target:
-    return target if isinstance(target, Target) else load_target(target)
 
 
 def _resolve_intrinsics(intrinsics) -> Intrinsics:
@@ -116,51 +62,6 @@ def _resolve_intrinsics(intrinsics) -> Intrinsics:
     if isinstance(intrinsics, str):
         return camera_preset(intrinsics)
     raise InputError("intrinsics must be an Intrinsics instance or a preset name")
-
-
-def project_outline(T_cam_target, target) -> np.ndarray:
-    """The silhouette's vertices in normalized image coordinates (V, 2), exactly (eq. 2.8).
-
-    Raises InputError if any vertex lies behind (or within 1 mm of) the camera plane.
-    """
-    T = _check_transform(T_cam_target, "T_cam_target")
-    target = _resolve_target(target)
-    pts = target.outline_points() @ T[:3, :3].T + T[:3, 3]
-    if np.any(pts[:, 2] <= _NEAR):
-        raise InputError("the target is behind the camera (or crosses its plane): cannot render")
-    return pts[:, :2] / pts[:, 2:3]
-
-
-class ExactView(NamedTuple):
-    """Ground truth of a view: moments of the projected outline and the plane (A, B, C)."""
-
-    moments: Moments
-    plane: np.ndarray
-
-
-def exact_moments(T_cam_target, target="pin", order: int = 5) -> ExactView:
-    """Exact moments of the projected silhouette and its plane, no pixels (eqs. 2.15-2.16, 2.29).
-
-    Parameters
-    ----------
-    T_cam_target : (4, 4)
-        Target frame in the camera frame (SI).
-    target : Target or str
-    order : int
-        Highest moment order.
-
-    Returns
-    -------
-    ExactView
-        ``moments`` by Green's theorem on the projected outline (normalized coordinates) and
-        ``plane`` = (A, B, C) with 1/Z = A x + B y + C in the camera frame.
-    """
-    target = _resolve_target(target)
-    T = _check_transform(T_cam_target, "T_cam_target")
-    xy = project_outline(T, target)
-    moments = polygon_moments(xy, order=order, check=True)
-    plane = plane_coefficients(T[:3, 2], T[:3, 3])
-    return ExactView(moments, plane)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -463,7 +364,7 @@ class Renderer:
         seed: int | None = None,
         table_colour=DEFAULT_TABLE_COLOUR,
     ):
-        self.target = _resolve_target(target)
+        self.target = resolve_target(target)
         self.intrinsics = _resolve_intrinsics(intrinsics)
         self.profile = _resolve_profile(profile)
         self.rng = np.random.default_rng(seed)
@@ -603,7 +504,8 @@ class Renderer:
 
         Give either ``T_cam_target`` (target frame in the camera frame) or ``camera_pose``
         (camera in the base frame, SI 4x4) with ``target_pose`` (target in the base frame,
-        default :data:`DEFAULT_TARGET_POSE`). ``out`` reuses a frame buffer. ``incremental``:
+        default :data:`~momentvs.setup.lab.TARGET_POSE`). ``out`` reuses a frame buffer.
+        ``incremental``:
         ``out`` still holds this renderer's previous frame, unchanged, so only the region that
         frame drew (its plate's box) is reset to the background instead of the whole frame;
         the result is the same frame (tested). ``clip_margin``: draw only the silhouette's box
@@ -619,12 +521,12 @@ class Renderer:
         if T_cam_target is None:
             if camera_pose is None:
                 raise InputError("give T_cam_target or camera_pose")
-            C = _check_transform(camera_pose, "camera pose")
-            B = _TARGET if target_pose is None else _check_transform(target_pose, "target pose")
+            C = check_transform(camera_pose, "camera pose")
+            B = _TARGET if target_pose is None else check_transform(target_pose, "target pose")
         else:
             if camera_pose is not None or target_pose is not None:
                 raise InputError("give T_cam_target or camera_pose/target_pose, not both")
-            C, B = _EYE4, _check_transform(T_cam_target, "T_cam_target")
+            C, B = _EYE4, check_transform(T_cam_target, "T_cam_target")
         J = self._jitter()
         h, w = self.shape[:2]
         pr = self.profile

@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
-from ..moments import polygon_moments
+from momentvs.errors import InputError
+from momentvs.moments import polygon_moments
 
 FORMAT = "momentvs-target/1"
 DEFAULT_TARGET = "pin"

@@ -1,0 +1,243 @@
+"""``momentvs dataset ...``: generate, record, clean, split and inspect data sets (thesis 3.4).
+
+``dataset_app`` is a typer app; ``momentvs.cli`` registers it as ``momentvs dataset``. Bad
+input exits with status 2 and one line ``error: ...``; long work shows a progress bar on
+stderr.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+from pathlib import Path
+
+import typer
+
+from momentvs.cli.common import fail as _fail
+from momentvs.cli.common import sub_app
+from momentvs.errors import InputError
+
+__all__ = ["dataset_app"]
+
+dataset_app = sub_app("Moment/pose data sets: generate, record, clean, split, info (thesis 3.4).")
+
+
+def _check_out(out: Path) -> None:
+    """--out must name a .npz file in an existing folder."""
+    if out.suffix != ".npz":
+        raise InputError(f"--out must name a .npz file, got {str(out)!r}")
+    if not out.parent.exists():
+        raise InputError(f"output folder does not exist: {out.parent}")
+
+
+@contextmanager
+def _progress(total: int, what: str):
+    """A rich progress bar on stderr; yields ``advance(k)``."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    with Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(what, total=total)
+        yield lambda k: bar.advance(task, k)
+
+
+@dataset_app.command("generate")
+def generate_command(
+    n: int = typer.Option(..., "--n", help="Number of samples."),
+    out: Path = typer.Option(..., "--out", help="Output .npz file."),
+    seed: int = typer.Option(0, "--seed", help="Master seed."),
+    camera: str = typer.Option("d415-640x480", "--camera", help="Camera preset."),
+    target: str = typer.Option("pin", "--target", help="Shipped target name or a JSON file."),
+    profile: str = typer.Option("clean", "--profile", help="Render profile: clean or realistic."),
+    exact: bool = typer.Option(
+        False, "--exact/--render", help="Exact outline moments, or render + pipeline (default)."
+    ),
+    workers: int = typer.Option(
+        1, "--workers", help="Processes (--render) or threads (--exact); the result is the same."
+    ),
+    chunk_size: int | None = typer.Option(
+        None, "--chunk-size", help="Samples per chunk (default 2048 rendered, 16384 exact)."
+    ),
+    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted run."),
+    moments: str = typer.Option(
+        "binary", "--moments", help="Rendered frames: binary (thesis mask) or coverage moments."
+    ),
+) -> None:
+    """Random poses of Table 3.2 -> frames -> moments (thesis 3.4), written as .npz."""
+    from momentvs.datasets.generate import generate
+
+    try:
+        if out.suffix != ".npz":
+            raise InputError(f"--out must name a .npz file, got {str(out)!r}")
+        with _progress(max(n, 0), "generating") as advance:
+            s = generate(out, n, seed=seed, camera=camera, target=target, profile=profile,
+                         mode="exact" if exact else "render", workers=workers,
+                         chunk_size=chunk_size, resume=resume, progress=advance,
+                         moments=moments)  # fmt: skip
+    except InputError as exc:
+        _fail(exc)
+    except KeyboardInterrupt:
+        typer.echo(f"interrupted: finished chunks are kept in {out}.parts; rerun with --resume",
+                   err=True)  # fmt: skip
+        raise typer.Exit(code=130) from None
+    reasons = ", ".join(f"{k} {v}" for k, v in s.counts.items())
+    typer.echo(
+        f"wrote {s.path}: {s.n} samples, {s.n_valid} valid, {s.n - s.n_valid} invalid "
+        f"({reasons}); chunks computed {s.chunks_done}, reused {s.chunks_reused}"
+    )
+
+
+@dataset_app.command("record")
+def record_command(
+    goals: int = typer.Option(..., "--goals", help="Number of random goal poses to visit."),
+    out: Path = typer.Option(..., "--out", help="Output .npz file."),
+    seed: int = typer.Option(0, "--seed"),
+    camera: str = typer.Option("d415-640x480", "--camera", help="Camera preset."),
+    target: str = typer.Option("pin", "--target", help="Shipped target name or a JSON file."),
+    profile: str = typer.Option("realistic", "--profile", help="Render profile of the sim."),
+    noise_deg: float = typer.Option(0.0, "--joint-noise-deg", help="Joint reading noise (sim)."),
+    max_steps: int = typer.Option(300, "--max-steps", help="Frames per motion at most."),
+    robot: str = typer.Option("sim", "--robot", help="sim, or udp://HOST:PORT (controller)."),
+    frames: str = typer.Option(
+        "sim", "--frames", help="With a UDP robot: sim, realsense, opencv:N or frames:PATH."
+    ),
+    speed: float = typer.Option(1.0, "--speed", help="UDP: clock K times real time (as server)."),
+    rate: float = typer.Option(30.0, "--rate", help="UDP: frames and commands per second."),
+    framed: bool = typer.Option(False, "--framed", help="UDP: framed datagrams (seq, CRC32)."),
+    state: str = typer.Option("q,qd", "--state", help="UDP: state layout q, q,qd or t,q,qd."),
+    connect_timeout: float = typer.Option(2.0, "--connect-timeout", help="UDP: wait (s)."),
+    state_timeout: float = typer.Option(
+        0.5, "--state-timeout", help="UDP: longest wait for an answer (loop s)."
+    ),
+) -> None:
+    """Drive a robot between random poses and record valid frames (3.4).
+
+    --robot sim (default) is the simulated arm with the renderer; --robot udp://HOST:PORT
+    drives the controller over the UDP interface of 3.3 (the lab's Simulink model or
+    `momentvs robot-server`) with joint-rate commands, frames from --frames.
+    """
+    import math
+
+    from momentvs.datasets.record import record, simulated_recorder, udp_recorder
+    from momentvs.datasets.store import save_dataset
+
+    bot = None
+    try:
+        _check_out(out)
+        spec = robot.strip()
+        if spec == "sim":
+            bot, pipe, sampler = simulated_recorder(target, camera, profile, seed,
+                                                    math.radians(noise_deg))  # fmt: skip
+        elif spec.startswith("udp://"):
+            if noise_deg:
+                raise InputError("--joint-noise-deg is for --robot sim (a controller's "
+                                 "readings carry their own noise)")  # fmt: skip
+            bot, pipe, sampler = udp_recorder(
+                spec, target, camera, frames, profile, seed, speed=speed, framed=framed,
+                state=state, rate_hz=rate, connect_timeout_s=connect_timeout,
+                state_timeout_s=state_timeout,
+            )  # fmt: skip
+        else:
+            raise InputError(f"unknown --robot {robot!r}; known: sim, udp://HOST:PORT")
+        with _progress(max(goals, 0), "recording") as advance:
+            ds, s = record(bot, pipe, sampler, goals, seed=seed, max_steps=max_steps,
+                           progress=advance)  # fmt: skip
+        ds.meta.update(profile=profile if frames == "sim" or spec == "sim" else "none",
+                       camera=camera)  # fmt: skip
+        save_dataset(ds, out)
+    except InputError as exc:
+        _fail(exc)
+    finally:
+        close = getattr(bot, "close", None)
+        if close is not None:
+            close()
+    skipped = ", ".join(f"{k} {v}" for k, v in s.skipped.items())
+    typer.echo(f"wrote {out}: {s.kept} samples from {s.frames} frames of {s.goals} motions "
+               f"({s.unreachable} unreachable goals redrawn; skipped: {skipped})")  # fmt: skip
+
+
+@dataset_app.command("clean")
+def clean_command(
+    src: Path = typer.Argument(..., help="Input data set (.npz)."),
+    out: Path = typer.Option(..., "--out", help="Output .npz file."),
+    method: str = typer.Option("auto", "--method", help="DBSCAN: auto, dbscan or local."),
+    drop_invalid: bool = typer.Option(False, "--drop-invalid", help="Also drop invalid samples."),
+) -> None:
+    """Remove outliers flagged by both IQR (1.5) and DBSCAN (MinPts 4, eps 1), thesis 3.4.1."""
+    from momentvs.datasets.clean import clean
+    from momentvs.datasets.store import load_dataset, save_dataset
+
+    try:
+        _check_out(out)
+        ds = load_dataset(src)
+        cleaned, rep, _ = clean(ds, method=method, drop_invalid=drop_invalid, n_jobs=-1)
+        save_dataset(cleaned, out)
+    except InputError as exc:
+        _fail(exc)
+    for line in rep.lines():
+        typer.echo(line)
+    typer.echo(f"wrote {out}")
+
+
+@dataset_app.command("split")
+def split_command(
+    files: list[Path] = typer.Argument(..., help="Synthetic data sets (thesis rule) or any."),
+    out_dir: Path = typer.Option(..., "--out-dir", help="Folder for train/val/test .npz."),
+    real: list[Path] = typer.Option([], "--real", help="Real (recorded) data set; repeatable."),
+    rule: str = typer.Option("thesis", "--rule", help="thesis or random."),
+    fractions: str = typer.Option("0.8,0.1,0.1", "--fractions", help="Random rule: t,v,t."),
+    by_segment: bool = typer.Option(False, "--by-segment", help="Keep recorded motions whole."),
+    seed: int = typer.Option(0, "--seed"),
+) -> None:
+    """Split into train/val/test: the thesis' rule (3.4) or a plain random split."""
+    from momentvs.datasets.split import random_split, thesis_split
+    from momentvs.datasets.store import concat, load_dataset, save_dataset
+
+    try:
+        if not out_dir.is_dir():
+            raise InputError(f"--out-dir is not a folder: {out_dir}")
+        syn = [load_dataset(f) for f in files]
+        rl = [load_dataset(f) for f in real]
+        if rule == "thesis":
+            parts = thesis_split(syn, rl, seed=seed, by_segment=by_segment)
+        elif rule == "random":
+            try:
+                fr = [float(v) for v in fractions.split(",")]
+            except ValueError:
+                raise InputError(f"--fractions must be three numbers, got {fractions!r}") from None
+            parts = random_split(concat(syn + rl), fr, seed=seed)
+        else:
+            raise InputError(f"--rule must be thesis or random, got {rule!r}")
+        for name, ds in parts.items():
+            save_dataset(ds, out_dir / f"{name}.npz")
+    except InputError as exc:
+        _fail(exc)
+    typer.echo(", ".join(f"{k} {v.n}" for k, v in parts.items()) + f" samples in {out_dir}")
+
+
+@dataset_app.command("info")
+def info_command(
+    src: Path = typer.Argument(..., help="Data set (.npz)."),
+    plot: Path | None = typer.Option(None, "--plot", help="Write a histogram figure (.png)."),
+) -> None:
+    """Counts, invalid reasons and the range of each pose element (like Table 5.4)."""
+    from momentvs.datasets.info import plot_histograms, summarize, summary_lines
+    from momentvs.datasets.store import load_dataset
+
+    try:
+        ds = load_dataset(src)
+        lines = summary_lines(summarize(ds))
+        if plot is not None:
+            plot_histograms(ds, plot)
+    except InputError as exc:
+        _fail(exc)
+    for line in lines:
+        typer.echo(line)
+    if plot is not None:
+        typer.echo(f"wrote {plot}")

@@ -1,0 +1,201 @@
+"""``momentvs train dnn``, ``momentvs evaluate dnn`` and ``momentvs tune dnn`` (thesis ch. 5).
+
+``train_app`` and ``evaluate_app`` are typer apps that :mod:`momentvs.cli` registers as
+``momentvs train`` and ``momentvs evaluate``; :func:`tune_dnn_command` is added to the existing
+``tune`` app (next to ``tune gains``) there. torch is imported only when a command trains.
+Bad input exits with status 2 and one line ``error: ...``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import typer
+
+from momentvs.cli.common import fail as _fail
+from momentvs.cli.common import sub_app
+from momentvs.errors import InputError
+
+__all__ = ["evaluate_app", "evaluate_dnn_command", "train_app", "train_dnn_command",
+           "train_dnn_refine_command", "tune_dnn_command"]  # fmt: skip
+
+train_app = sub_app("Train learned features (the DNN pose features of thesis ch. 5).")
+evaluate_app = sub_app("Evaluate learned features on a test set (thesis Tables 5.5-5.9).")
+
+
+def _layers(text: str | None, what: str):
+    if text is None:
+        return None
+    text = text.strip()
+    if text in ("", "none", "-"):
+        return ()
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--{what} must be comma-separated layer sizes, got {text!r}") from None
+
+
+@train_app.command("dnn")
+def train_dnn_command(
+    data: Path = typer.Option(..., "--data", help="Training data set (.npz)."),
+    val: Path = typer.Option(..., "--val", help="Validation data set (.npz): picks the best."),
+    out: Path = typer.Option(..., "--out", help="Output folder (model, curves, checkpoint)."),
+    preset: str = typer.Option(
+        "thesis",
+        "--preset",
+        help="table5.5, table5.6, table5.7, table5.8, thesis (Fig. 5.5, 1000 epochs) or ours "
+        "(extended inputs, cosine schedule).",
+    ),  # fmt: skip
+    epochs: int = typer.Option(None, "--epochs", help="Epochs (preset's default)."),
+    batch: int = typer.Option(None, "--batch", help="Batch size (Table 5.1: 512)."),
+    lr: float = typer.Option(None, "--lr", help="Learning rate (Table 5.1: 1e-3)."),
+    seed: int = typer.Option(0, "--seed", help="Initialization and shuffling seed."),
+    inputs: str = typer.Option(None, "--inputs", help="moments10, thesis15 or extended."),
+    rotation: str = typer.Option(None, "--rotation", help="euler (thesis) or r6d."),
+    shared: str = typer.Option(None, "--shared", help="Shared layer sizes, e.g. 80,224."),
+    trans: str = typer.Option(None, "--trans", help="Translation branch sizes, or none."),
+    rot: str = typer.Option(None, "--rot", help="Rotation branch sizes, or none."),
+    schedule: str = typer.Option(None, "--schedule", help="constant or cosine."),
+    loss: str = typer.Option(None, "--loss", help="mse or l1."),
+    threads: int = typer.Option(None, "--threads", help="torch CPU threads (default <= 2)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from OUT/checkpoint.pt."),
+    init: Path = typer.Option(
+        None,
+        "--init",
+        help="Fine-tune: start from this model's weights and normalization (same network and "
+        "inputs as the preset).",
+    ),  # fmt: skip
+) -> None:
+    """Train the DNN pose features (thesis 5.4): Adam, best model by validation loss."""
+    try:
+        from momentvs.learn.dnn.model import PRESETS
+
+        if preset not in PRESETS:
+            raise InputError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
+        kw = {"epochs": epochs, "batch": batch, "lr": lr, "inputs": inputs,
+              "rotation": rotation, "schedule": schedule, "loss": loss,
+              "shared": _layers(shared, "shared"), "trans": _layers(trans, "trans"),
+              "rot": _layers(rot, "rot")}  # fmt: skip
+        cfg = PRESETS[preset].replace(seed=seed, **{k: v for k, v in kw.items() if v is not None})
+        from momentvs.learn.dnn.train import train_files
+
+        def show(r):
+            mark = " *" if r.best else ""
+            typer.echo(f"epoch {r.epoch}/{r.epochs}  train {r.train_loss:.5f}  val "
+                       f"{r.val_loss:.5f}{mark}  lr {r.lr:.2e}  {r.seconds:.1f} s",
+                       err=True)  # fmt: skip
+
+        res = train_files(data, val, cfg, out, resume=resume, threads=threads, progress=show,
+                          init=init)  # fmt: skip
+    except InputError as exc:
+        _fail(exc)
+    m = res.model.meta["metrics"]
+    typer.echo(
+        f"best epoch {m['best_epoch']} of {m['epochs_run']}: validation loss "
+        f"{m['best_val_loss']:.5f}, average scaled MAE {m['val_average_scaled_mae']:.3e}"
+    )
+    typer.echo(f"wrote {out}/model.json, weights.npz, loss.png, history.json")  # fmt: skip
+
+
+@evaluate_app.command("dnn")
+def evaluate_dnn_command(
+    model: Path = typer.Argument(None, help="Model folder (default: the shipped model)."),
+    data: Path = typer.Option(..., "--data", help="Test data set (.npz)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    plot: Path = typer.Option(None, "--plot", help="Write actual-vs-predicted PNG here."),
+    no_refine: bool = typer.Option(
+        False, "--no-refine", help="The network alone, without the model's refinement."
+    ),
+) -> None:
+    """MAE, scaled MAE (Tables 5.5-5.9) and the interaction matrix of eq. 5.6."""
+    from momentvs.datasets.store import load_dataset
+    from momentvs.learn.dnn.evaluate import (
+        evaluate_model,
+        plot_actual_vs_predicted,
+        report_lines,
+    )
+    from momentvs.learn.dnn.model import load_model
+    from momentvs.setup.reference import dnn_reference
+
+    try:
+        mdl = load_model(model)
+        res = evaluate_model(mdl, load_dataset(data), refine=not no_refine)
+        if plot is not None:
+            plot_actual_vs_predicted(res["_actual"], res["_pred"], plot)
+    except InputError as exc:
+        _fail(exc)
+    res = {k: v for k, v in res.items() if not k.startswith("_")}
+    res["model"] = mdl.path
+    if as_json:
+        json.dump(res, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+        return
+    typer.echo(f"model {mdl.path} on {data}")
+    for line in report_lines(res, dnn_reference()):
+        typer.echo(line)
+    if plot is not None:
+        typer.echo(f"wrote {plot}")
+
+
+@train_app.command("dnn-refine")
+def train_dnn_refine_command(
+    model: Path = typer.Argument(None, help="Model folder (default: the shipped model)."),
+    data: Path = typer.Option(
+        ..., "--data", help="Realistic-profile data set (.npz) the network was not trained on."
+    ),
+    n: int = typer.Option(30000, "--n", help="Samples to use (a random subset)."),
+    iterations: int = typer.Option(2, "--iterations", help="Gauss-Newton steps."),
+) -> None:
+    """Fit the refinement of a model's poses with the exact moment model (refine.json)."""
+    from momentvs.datasets.store import load_dataset
+    from momentvs.learn.dnn.evaluate import evaluate_model
+    from momentvs.learn.dnn.model import load_model
+    from momentvs.learn.dnn.refine import fit_refiner
+
+    try:
+        mdl = load_model(model)
+        ds = load_dataset(data)
+        mdl.refiner = fit_refiner(mdl, ds, n=n, iterations=iterations)
+        path = mdl.refiner.save(mdl.path)
+        res = evaluate_model(mdl, ds)
+    except InputError as exc:
+        _fail(exc)
+    typer.echo(f"wrote {path}; on {data} (its fitting data): average scaled MAE "
+               f"{res['network']['average_scaled_mae']:.3e} (network) -> "
+               f"{res['average_scaled_mae']:.3e} (refined)")  # fmt: skip
+
+
+def tune_dnn_command(
+    data: Path = typer.Option(..., "--data", help="Training data set (.npz)."),
+    val: Path = typer.Option(..., "--val", help="Validation data set (.npz): the objective."),
+    trials: int = typer.Option(10, "--trials", help="Trials this process runs."),
+    storage: str = typer.Option(
+        None,
+        "--storage",
+        help="Optuna RDB storage shared by processes, e.g. sqlite:///study.db or "
+        "postgresql://user@host/db across machines (default: in memory).",
+    ),  # fmt: skip
+    study: str = typer.Option("dnn", "--study", help="Study name in the storage."),
+    epochs: int = typer.Option(20, "--epochs", help="Epochs per trial."),
+    max_train: int = typer.Option(None, "--max-train", help="Use at most N training samples."),
+    seed: int = typer.Option(None, "--seed", help="Sampler seed (default: random)."),
+    threads: int = typer.Option(None, "--threads", help="torch CPU threads (default <= 2)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """Random search of thesis 5.2 (Table 5.1's space) with Optuna's random sampler."""
+    try:
+        from momentvs.learn.dnn.tune import tune
+
+        res = tune(data, val, trials=trials, storage=storage, study_name=study, epochs=epochs,
+                   max_train=max_train, seed=seed, threads=threads,
+                   progress=lambda s: typer.echo(s, err=True))  # fmt: skip
+    except InputError as exc:
+        _fail(exc)
+    if as_json:
+        json.dump(res, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+        return
+    typer.echo(f"study {res['study']}: {res['n_trials']} trials in all, best value "
+               f"{res['best_value']:.5f} with {res['best_params']}")  # fmt: skip

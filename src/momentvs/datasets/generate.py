@@ -1,0 +1,564 @@
+"""Moment/pose data sets generated in simulation (thesis 3.4), written in place.
+
+The file's schema is :mod:`momentvs.datasets.store`'s.
+
+Generation is chunked: chunk ``k`` of ``chunk_size`` samples draws its poses and its renderer
+noise from ``SeedSequence(seed, spawn_key=(k,))``, so the result depends on the seed (and the
+chunk size) only, not on ``--workers``: the file is the same, byte for byte. The file is
+written in place (:mod:`.npz_writer`): every per-sample member's size is known up front, so
+``OUT.parts/data.npz.partial`` is laid out at once and each worker writes its chunk's rows at
+their offsets (never the whole data set in memory), then ``OUT.parts/journal.jsonl`` records
+the chunk with the CRC-32 of its rows and its counts. ``OUT.parts/`` also holds a manifest of
+the settings; ``resume=True`` refuses other settings, keeps the recorded chunks whose rows
+still have their CRCs and recomputes the others. At the end the zip records (zip64) are
+written and the file is renamed to ``OUT``, so ``OUT`` appears whole or not at all.
+
+Invalid samples (rendered path) keep their pose, plane and reason; their moments are NaN.
+In the realistic profile the renderer perturbs each pose slightly (robot inaccuracy); the
+stored ``camera_pose`` is the commanded one, as a robot's reading would be.
+"""
+
+from __future__ import annotations
+
+import errno
+import functools
+import json
+import multiprocessing as mp
+import os
+import queue
+import shutil
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from momentvs import __version__
+from momentvs.camera import Intrinsics, camera_preset, plane_coefficients
+from momentvs.datasets.npz_writer import NpzLayout, crc32, pread_crc32, pwrite_all
+from momentvs.datasets.sampler import MARGIN_PX, PoseSampler, outline_in_camera
+from momentvs.datasets.store import FORMAT, ORDER, REASONS, SCHEMA_VERSION, meta_arrays
+from momentvs.errors import InputError
+from momentvs.geometry import pose_to_thesis
+from momentvs.moments import polygon_moments
+from momentvs.setup.lab import TARGET_POSE
+from momentvs.sim.render import PROFILES
+from momentvs.sim.targets import Target, load_target
+
+__all__ = [
+    "GenerateConfig",
+    "GenerateSummary",
+    "compute_chunk",
+    "exact_samples",
+    "generate",
+]
+
+MIN_AREA_PX = 500.0
+DEFAULT_CHUNK = {"render": 2048, "exact": 16384}
+
+
+# ---------------------------------------------------------------------------------------------
+# Generation
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    """Everything that determines a generated data set (the manifest of a run)."""
+
+    n: int
+    seed: int
+    camera: str
+    target: str
+    profile: str
+    mode: str
+    chunk_size: int
+    moments: str = "binary"  # the pipeline's step 6 for rendered frames: binary or coverage
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n // self.chunk_size)
+
+    def chunk_len(self, k: int) -> int:
+        return min(self.chunk_size, self.n - k * self.chunk_size)
+
+    def as_dict(self) -> dict:
+        keys = ("n", "seed", "camera", "target", "profile", "mode", "chunk_size", "moments")
+        return {k: getattr(self, k) for k in keys}
+
+
+def _check_config(cfg: GenerateConfig) -> tuple[Target, Intrinsics]:
+    if cfg.n < 1:
+        raise InputError(f"--n must be >= 1, got {cfg.n}")
+    if cfg.chunk_size < 1:
+        raise InputError(f"chunk size must be >= 1, got {cfg.chunk_size}")
+    if cfg.mode not in ("render", "exact"):
+        raise InputError(f"mode must be 'render' or 'exact', got {cfg.mode!r}")
+    if cfg.profile not in PROFILES:
+        raise InputError(f"unknown profile {cfg.profile!r}; known: {', '.join(PROFILES)}")
+    if cfg.moments not in ("binary", "coverage"):
+        raise InputError(f"moments must be 'binary' or 'coverage', got {cfg.moments!r}")
+    return load_target(cfg.target), camera_preset(cfg.camera)
+
+
+def exact_samples(sampler: PoseSampler, T_world_cam: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-sample fields of the exact path for poses (n, 4, 4): no pixels (eqs. 2.15, 2.29).
+
+    The outline is projected for all poses in one matrix product and its moments come from
+    :func:`~momentvs.moments.polygon_moments` (Green's theorem, ``check=False``: the
+    projection of a simple planar polygon in front of the camera stays simple). Validity: the
+    polygon's area in pixels exceeds 500 and its vertices are 10 px inside the image.
+    """
+    K = sampler.intrinsics
+    Tct = sampler.camera_from_target(T_world_cam)
+    X, Y, Z = outline_in_camera(Tct, sampler.target.outline)
+    xy = np.stack([X / Z, Y / Z], axis=-1)
+    mom = polygon_moments(xy, order=ORDER, check=False)
+    area_px = mom.m[:, 0, 0] * (K.fx * K.fy)
+    n = len(T_world_cam)
+    reason = np.zeros(n, np.uint8)
+    reason[area_px <= MIN_AREA_PX] = REASONS.index("target_lost")
+    from momentvs.datasets.sampler import vertices_in_view
+
+    reason[~vertices_in_view((X, Y, Z), K, MARGIN_PX)] = REASONS.index("at_border")
+    return {
+        "m": mom.m,
+        "mu": mom.mu,
+        "plane": plane_coefficients(Tct[:, :3, 2], Tct[:, :3, 3]),
+        "area_px": area_px,
+        "reason": reason,
+    }
+
+
+_WORKER_CACHE: dict = {}
+_WORKER_LOCK = threading.Lock()  # the exact path's worker threads share the cache
+
+
+def _tools(cfg: GenerateConfig):
+    """Sampler, renderer and pipeline of a configuration, built once per process."""
+    key = (cfg.camera, cfg.target, cfg.profile, cfg.mode, cfg.seed, cfg.moments)
+    with _WORKER_LOCK:
+        return _tools_locked(cfg, key)
+
+
+def _tools_locked(cfg: GenerateConfig, key):
+    tools = _WORKER_CACHE.get(key)
+    if tools is None:
+        target = load_target(cfg.target)
+        sampler = PoseSampler(target, cfg.camera)
+        renderer = pipe = None
+        if cfg.mode == "render":
+            from momentvs.sim.render import Renderer
+            from momentvs.vision.pipeline import ImagePipeline, PipelineConfig
+
+            # the renderer's cached noise tiles come from the master seed (same in all workers)
+            renderer = Renderer(target, cfg.camera, cfg.profile, seed=[cfg.seed, 2**31])
+            pipe = ImagePipeline(
+                PipelineConfig.for_target(target, tracking=False, moments=cfg.moments), cfg.camera
+            )
+        _WORKER_CACHE.clear()
+        tools = _WORKER_CACHE[key] = (sampler, renderer, pipe)
+    return tools
+
+
+def _render_samples(renderer, pipe, T, target_pose, whole: bool = False):
+    """Moments ``m``, ``mu`` (NaN when invalid), area and reason of the frames seen from the
+    camera poses ``T`` (n, 4, 4).
+
+    Each frame is drawn only where the pipeline's ROI hint (the silhouette's box grown by the
+    ROI margin) and its coverage ring read it (``Renderer.render(clip_margin=...)``); a frame
+    whose ROI cannot be trusted is drawn again whole from the same random numbers and processed
+    whole. ``whole=True`` draws and processes every frame whole.
+    """
+    from momentvs.vision.pipeline import Verdict
+
+    codes = {v: REASONS.index(v.value) for v in Verdict}
+    n = len(T)
+    m = np.full((n, ORDER + 1, ORDER + 1), np.nan)
+    mu = np.full_like(m, np.nan)
+    area = np.zeros(n)
+    reason = np.zeros(n, np.uint8)
+    frame = np.empty(renderer.shape, np.uint8)
+    # the default target pose as None: the renderer uses its own copy, checked once
+    Tt = None if np.array_equal(target_pose, TARGET_POSE) else target_pose
+    clip = pipe.config.roi_margin_px + 4  # the ring lies at most 3 px beyond the ROI's mask
+    gen = renderer.rng.bit_generator if renderer.draws_random else None
+    for i in range(n):
+        res = None
+        if not whole:
+            state = gen.state if gen is not None else None
+            img = renderer.render(camera_pose=T[i], target_pose=Tt, out=frame, clip_margin=clip)
+            res = pipe.process(img, hint=renderer.last_box, hint_only=True)
+            if res is None and gen is not None:
+                gen.state = state
+        if res is None:
+            img = renderer.render(camera_pose=T[i], target_pose=Tt, out=frame)
+            res = pipe.process(img, full_frame=True)
+        reason[i] = codes[res.reason]
+        area[i] = res.area_px
+        if res.valid:
+            m[i] = res.moments.m
+            mu[i] = res.moments.mu
+    return m, mu, area, reason
+
+
+def compute_chunk(cfg: GenerateConfig, k: int, *, reference: bool = False,
+                  threads: int | None = None,
+                  buffers: dict | None = None) -> dict[str, np.ndarray]:  # fmt: skip
+    """The per-sample arrays of chunk ``k`` (deterministic in ``cfg.seed`` and ``k``).
+
+    The exact path runs the compiled kernel (:mod:`.exact_kernel`, ``threads`` of this process,
+    default all its CPUs; into ``buffers`` of :func:`~.exact_kernel.empty_outputs` if given,
+    which saves the first touch of fresh memory); ``reference=True`` runs the numpy reference
+    (:meth:`PoseSampler.sample` and :func:`exact_samples`), equal to rounding. The rendered
+    path draws only near the target (:func:`_render_samples`); ``reference=True`` draws and
+    processes whole frames, with the same result (tested).
+    """
+    sampler, renderer, pipe = _tools(cfg)
+    ss_pose, ss_render = np.random.SeedSequence(cfg.seed, spawn_key=(k,)).spawn(2)
+    n = cfg.chunk_len(k)
+    rng = np.random.default_rng(ss_pose)
+    if cfg.mode == "exact" and not reference:
+        from momentvs.datasets.exact_kernel import sample_exact
+
+        T, out, _ = sample_exact(sampler, n, rng, MIN_AREA_PX, threads=threads, out=buffers)
+        out["camera_pose"] = T
+        out["valid"] = out["reason"] == 0
+        return out
+    T, _ = sampler.sample(n, rng)
+    if cfg.mode == "exact":
+        out = exact_samples(sampler, T)
+    else:
+        renderer.rng = np.random.default_rng(ss_render)
+        pipe.reset()
+        m, mu, area, reason = _render_samples(renderer, pipe, T, sampler.target_pose, reference)
+        Tct = sampler.camera_from_target(T)
+        out = {
+            "m": m,
+            "mu": mu,
+            "plane": plane_coefficients(Tct[:, :3, 2], Tct[:, :3, 3]),
+            "area_px": area,
+            "reason": reason,
+        }
+    out["camera_pose"] = T
+    out["pose"] = pose_to_thesis(T)
+    out["valid"] = out["reason"] == 0
+    return out
+
+
+@dataclass
+class GenerateSummary:
+    """What :func:`generate` did: counts by reason, chunks computed and reused."""
+
+    path: Path
+    n: int
+    counts: dict[str, int]
+    chunks_done: int
+    chunks_reused: int
+
+    @property
+    def n_valid(self) -> int:
+        return self.counts.get("ok", 0)
+
+
+def _parts_dir(out: Path) -> Path:
+    return out.with_name(out.name + ".parts")
+
+
+#: dtype and row shape of the per-sample members of a generated file, in file order
+_COLUMNS = {
+    "camera_pose": ("<f8", (4, 4)),
+    "m": ("<f8", (ORDER + 1, ORDER + 1)),
+    "mu": ("<f8", (ORDER + 1, ORDER + 1)),
+    "plane": ("<f8", (3,)),
+    "pose": ("<f8", (6,)),
+    "area_px": ("<f8", ()),
+    "valid": ("|b1", ()),
+    "reason": ("|u1", ()),
+}
+_DATA, _JOURNAL = "data.npz.partial", "journal.jsonl"
+
+
+@functools.lru_cache(maxsize=4)
+def _layout(cfg: GenerateConfig) -> NpzLayout:
+    return NpzLayout(_COLUMNS, cfg.n)
+
+
+def _write_chunk(fd: int, cfg: GenerateConfig, k: int, out: dict) -> list[int]:
+    """Chunk ``k``'s rows at their offsets in the partial file; their CRC-32, per member
+    (ISA-L's or zlib's, which release the GIL: the worker threads checksum side by side)."""
+    layout, n, crcs = _layout(cfg), cfg.chunk_len(k), []
+    for name, (dtype, shape) in _COLUMNS.items():
+        arr = np.ascontiguousarray(out[name], dtype=dtype)
+        if arr.shape != (n, *shape):
+            raise InputError(f"chunk {k}: field {name!r} has shape {arr.shape}, "
+                             f"expected {(n, *shape)}")  # fmt: skip
+        pwrite_all(fd, arr, layout.offset(name, k * cfg.chunk_size))
+        crcs.append(crc32(arr))
+    return crcs
+
+
+def _run_chunk(args) -> tuple[int, list[int], list[int]]:
+    """Compute chunk ``k``, write its rows, then record it in the journal (one appended line):
+    ``(k, CRCs per member, counts per reason)``.
+
+    ``args``: config, k, partial file, journal, kernel threads, and a queue of reusable output
+    buffers of chunk 0's length (exact path) or None."""
+    cfg, k, data, journal, threads, bufs = args
+    full = bufs.get() if bufs is not None else None
+    try:
+        rows = {name: a[: cfg.chunk_len(k)] for name, a in full.items()} if full else None
+        out = compute_chunk(cfg, k, threads=threads, buffers=rows)
+        fd = os.open(data, os.O_WRONLY)
+        try:
+            crcs = _write_chunk(fd, cfg, k, out)
+        finally:
+            os.close(fd)
+    finally:
+        if full is not None:
+            bufs.put(full)
+    counts = np.bincount(out["reason"], minlength=len(REASONS)).tolist()
+    fd = os.open(journal, os.O_WRONLY | os.O_APPEND)
+    try:  # one write: lines of several workers do not mix
+        os.write(fd, (json.dumps([k, crcs, counts]) + "\n").encode())
+    finally:
+        os.close(fd)
+    return k, crcs, counts
+
+
+def _verified_chunks(cfg: GenerateConfig, data: Path, journal: Path) -> dict[int, tuple]:
+    """The chunks the journal records (its last word on each) whose rows in the partial file
+    still have the recorded CRCs: ``k -> (crcs, counts)``."""
+    layout = _layout(cfg)
+    try:
+        lines = journal.read_text().splitlines()
+        if data.stat().st_size < layout.size or json.loads(lines[0]) != layout.signature():
+            return {}
+    except (OSError, IndexError, ValueError):
+        return {}
+    found = {}
+    for line in lines[1:]:
+        try:
+            k, crcs, counts = json.loads(line)
+        except (ValueError, TypeError):  # a line cut short by an interruption
+            continue
+        if k in range(cfg.n_chunks) and len(crcs) == len(_COLUMNS) and len(counts) == len(REASONS):
+            found[k] = (crcs, counts)
+    ok = {}
+    with open(data, "rb") as fh:
+        for k, (crcs, counts) in sorted(found.items()):
+            row = k * cfg.chunk_size
+            if all(pread_crc32(fh.fileno(), layout.offset(name, row),
+                               cfg.chunk_len(k) * layout.row_bytes(name)) == c
+                   for name, c in zip(_COLUMNS, crcs, strict=True)):  # fmt: skip
+                ok[k] = (crcs, counts)
+    return ok
+
+
+def _init_worker() -> None:
+    """One thread per worker process: OpenCV's and BLAS's pools would fight over the cores."""
+    try:
+        import cv2
+
+        cv2.setNumThreads(1)
+    except ImportError:  # pragma: no cover
+        pass
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:  # pragma: no cover - optional (comes with scikit-learn)
+        pass
+
+
+def _mp_context():
+    """``forkserver`` where available, else ``spawn``: never ``fork``, which deadlocks a child
+    of a process whose OpenMP / BLAS thread pools are running (e.g. after scikit-learn)."""
+    methods = mp.get_all_start_methods()
+    return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
+
+
+def generate(
+    out,
+    n: int,
+    *,
+    seed: int = 0,
+    camera: str = "d415-640x480",
+    target: str = "pin",
+    profile: str = "clean",
+    mode: str = "render",
+    workers: int = 1,
+    chunk_size: int | None = None,
+    resume: bool = False,
+    progress: Callable[[int], None] | None = None,
+    stop_after_chunks: int | None = None,
+    moments: str = "binary",
+) -> GenerateSummary:
+    """Generate a data set of ``n`` random poses (thesis 3.4) into ``out`` (.npz).
+
+    Parameters
+    ----------
+    out : path
+    n, seed : int
+    camera, target, profile : str
+        Camera preset, target name or JSON path, render profile (``clean``, ``realistic``).
+    mode : "render" or "exact"
+        Render each frame and run the image pipeline, or take the outline's exact moments.
+    workers : int
+        Processes (render) or threads (exact, compiled kernel); the result does not depend on it.
+    chunk_size : int, optional
+        Samples per chunk (default 2048 rendered, 16384 exact); part of the result's identity.
+    resume : bool
+        Continue an interrupted run from ``out.parts/``.
+    progress : callable, optional
+        Called with the number of samples of every finished chunk.
+    stop_after_chunks : int, optional
+        Stop (raising KeyboardInterrupt) after this many new chunks: simulates an interruption.
+    moments : "binary" or "coverage"
+        The image pipeline's step 6 for rendered frames (:class:`~momentvs.vision.
+        PipelineConfig`); the thesis' binary mask by default.
+    """
+    out = Path(out)
+    if workers < 1:
+        raise InputError(f"--workers must be >= 1, got {workers}")
+    cfg = GenerateConfig(int(n), int(seed), camera, str(target), profile, mode,
+                         int(chunk_size or DEFAULT_CHUNK.get(mode, 2048)), moments)  # fmt: skip
+    tgt, _ = _check_config(cfg)
+    if not out.parent.exists():
+        raise InputError(f"output folder does not exist: {out.parent}")
+    parts = _parts_dir(out)
+    _open_parts(parts, cfg, resume)
+    data, journal = parts / _DATA, parts / _JOURNAL
+    known = _verified_chunks(cfg, data, journal)
+    if not known:  # a new partial file, of its final layout's size, and an empty journal
+        _allocate(data, _layout(cfg).size)
+        journal.write_text(json.dumps(_layout(cfg).signature()) + "\n")
+    counts = dict.fromkeys(REASONS, 0)
+    for _, c in known.values():
+        for r, v in zip(REASONS, c, strict=True):
+            counts[r] += v
+    if progress:
+        for k in known:
+            progress(cfg.chunk_len(k))
+    todo = [k for k in range(cfg.n_chunks) if k not in known]
+    reused = len(known)
+
+    def record(res) -> None:
+        k, crcs, c = res
+        known[k] = (crcs, c)
+        for r, v in zip(REASONS, c, strict=True):
+            counts[r] += v
+        if progress:
+            progress(cfg.chunk_len(k))
+
+    _compute(cfg, todo, (str(data), str(journal)), workers, record, stop_after_chunks)
+    _finish(data, cfg, tgt, known)
+    os.replace(data, out)
+    shutil.rmtree(parts)
+    return GenerateSummary(out, cfg.n, counts, len(todo), reused)
+
+
+def _allocate(path: Path, size: int) -> None:
+    """A new file of ``size`` bytes, its blocks reserved where the system can (a full disk
+    fails here, and writes into reserved blocks are cheaper)."""
+    with open(path, "wb") as fh:
+        try:
+            os.posix_fallocate(fh.fileno(), 0, size)
+        except AttributeError:  # not on this system
+            fh.truncate(size)
+        except OSError as exc:
+            if exc.errno == errno.ENOSPC:
+                raise InputError(f"{path}: no room for {size} bytes on its disk") from None
+            fh.truncate(size)  # not on this file system
+
+
+def _open_parts(parts: Path, cfg: GenerateConfig, resume: bool) -> None:
+    """Create ``parts`` with the run's manifest, or check an unfinished run's (``resume``)."""
+    manifest = parts / "manifest.json"
+    if not parts.exists():
+        parts.mkdir()
+        manifest.write_text(json.dumps(cfg.as_dict()))
+        return
+    if not resume:
+        raise InputError(f"{parts} holds an unfinished run; pass --resume or delete it")
+    try:
+        old = json.loads(manifest.read_text())
+    except (OSError, json.JSONDecodeError):
+        raise InputError(f"{manifest}: missing or unreadable; delete {parts}") from None
+    if old != cfg.as_dict():
+        diff = ", ".join(f"{k} {old.get(k)!r} -> {v!r}" for k, v in cfg.as_dict().items()
+                         if old.get(k) != v)  # fmt: skip
+        raise InputError(f"cannot resume {parts}: settings differ ({diff})")
+
+
+def _compute(cfg: GenerateConfig, todo: list[int], files: tuple[str, str], workers: int,
+             record, stop_after: int | None) -> None:  # fmt: skip
+    """Compute, write and journal the chunks ``todo`` (``files``: partial file, journal),
+    calling ``record`` with each result: exact chunks on ``workers`` threads (the compiled
+    kernel releases the GIL; each thread reuses its output buffers), rendered ones on
+    ``workers`` processes. An interruption lets the running threads finish their chunks."""
+    parallel = workers > 1 and len(todo) > 1
+    if cfg.mode == "exact":
+        from momentvs.datasets.exact_kernel import empty_outputs
+
+        bufs = queue.SimpleQueue()
+        for _ in range(min(workers, len(todo))):
+            bufs.put(empty_outputs(cfg.chunk_len(0)))  # chunk 0 is the longest
+        # one kernel thread a chunk; the last chunk takes all: it would otherwise run alone
+        jobs = [(cfg, k, *files, workers if k == todo[-1] else 1, bufs) for k in todo]
+    else:
+        jobs = [(cfg, k, *files, None, None) for k in todo]
+    threads = ThreadPoolExecutor(workers, "dataset") if parallel and cfg.mode == "exact" else None
+    pool = _mp_context().Pool(workers, _init_worker) if parallel and not threads else None
+    futs = [threads.submit(_run_chunk, j) for j in jobs] if threads else []
+    try:
+        if pool:
+            it = pool.imap_unordered(_run_chunk, jobs)
+        elif threads:
+            it = (f.result() for f in as_completed(futs))
+        else:
+            it = map(_run_chunk, jobs)
+        for done, res in enumerate(it, 1):
+            record(res)
+            if stop_after is not None and done >= stop_after and done < len(jobs):
+                raise KeyboardInterrupt
+    finally:
+        if pool:
+            pool.terminate()
+            pool.join()
+        if threads:  # running chunks finish (and journal themselves), queued ones are dropped
+            threads.shutdown(wait=True, cancel_futures=True)
+
+
+def _finish(data: Path, cfg: GenerateConfig, target: Target, known: dict) -> None:
+    """The zip records of the partial file, with the per-file members (module docstring)."""
+    layout = _layout(cfg)
+    crcs = {name: [(known[k][0][i], cfg.chunk_len(k) * layout.row_bytes(name))
+                   for k in range(cfg.n_chunks)]
+            for i, name in enumerate(_COLUMNS)}  # fmt: skip
+    K = camera_preset(cfg.camera)
+    meta = {
+        "format": FORMAT,
+        "schema_version": SCHEMA_VERSION,
+        "software_version": __version__,
+        "source": cfg.mode,
+        "profile": cfg.profile if cfg.mode == "render" else "none",
+        "moments": cfg.moments if cfg.mode == "render" else "exact",
+        "seed": cfg.seed,
+        "target_name": target.name,
+        "camera": cfg.camera,
+        "chunk_size": cfg.chunk_size,
+    }
+    small = {
+        "target_pose": TARGET_POSE.copy(),
+        "outline": target.outline.copy(),
+        "intrinsics": np.array([K.fx, K.fy, K.cx, K.cy]),
+        "image_size": np.array([K.width, K.height], dtype=np.int64),
+        **meta_arrays(meta),
+    }
+    fd = os.open(data, os.O_RDWR)
+    try:
+        layout.finish(fd, crcs, small)
+    finally:
+        os.close(fd)

@@ -1,0 +1,11 @@
+"""The image pipeline of thesis 3.1.5 (:mod:`.pipeline`) and its compiled moment kernels."""
+
+from momentvs.vision.pipeline import (
+    MOMENT_MODES,
+    ImagePipeline,
+    PipelineConfig,
+    Verdict,
+    VisionResult,
+)
+
+__all__ = ["MOMENT_MODES", "ImagePipeline", "PipelineConfig", "Verdict", "VisionResult"]

@@ -1,0 +1,1 @@
+"""Figures of servo runs (matplotlib, imported on demand)."""
