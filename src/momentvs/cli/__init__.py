@@ -12,7 +12,7 @@ import typer
 
 from momentvs import __version__
 from momentvs.camera import CAMERA_PRESETS, Intrinsics, camera_preset, parse_intrinsics
-from momentvs.cli.common import fail as _fail
+from momentvs.cli.common import name_list, numbers, sub_app
 from momentvs.cli.dataset import dataset_app
 from momentvs.cli.function import evaluate_function_command, train_function_command
 from momentvs.cli.learn import evaluate_app, train_app, tune_dnn_command
@@ -24,12 +24,8 @@ from momentvs.features import EQUATIONS, FEATURE_NAMES, compute_features
 from momentvs.io.robot_server import robot_server_command
 from momentvs.moments import Moments, mask_moments, polygon_moments
 
-app = typer.Typer(
-    help="momentvs: image-moment-based visual servoing (moments, interaction matrices, features).",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,  # help texts show brackets literally (JSON shapes)
+app = sub_app(
+    "momentvs: image-moment-based visual servoing (moments, interaction matrices, features)."
 )
 
 
@@ -46,20 +42,6 @@ def main(
     ),
 ) -> None:
     """momentvs: image-moment-based visual servoing."""
-
-
-def parse_numbers(text: str, count: int, what: str) -> list[float]:
-    """Parse ``count`` comma-separated finite numbers, or raise InputError naming ``what``."""
-    parts = [p.strip() for p in str(text).split(",")]
-    try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        raise InputError(f"{what} must be {count} comma-separated numbers, got {text!r}") from None
-    if len(values) != count:
-        raise InputError(f"{what} must be {count} comma-separated numbers, got {len(values)}")
-    if not all(math.isfinite(v) for v in values):
-        raise InputError(f"{what} must be finite numbers, got {text!r}")
-    return values
 
 
 def _finite_or_none(x: float):
@@ -186,46 +168,48 @@ def features_command(
     camera: str = typer.Option(
         None, "--camera", help=f"Camera preset: {', '.join(CAMERA_PRESETS)}."
     ),
-    plane: str = typer.Option("0,0,1", "--plane", help="A,B,C of 1/Z = A x + B y + C (eq. 2.29)."),
+    plane: str = typer.Option(
+        "0,0,1",
+        "--plane",
+        parser=numbers("--plane", 3),
+        help="A,B,C of 1/Z = A x + B y + C (eq. 2.29).",
+    ),
     a_star: float = typer.Option(1.0, "--a-star", help="Desired area a* of an, xn, yn."),
     z_star: float = typer.Option(1.0, "--z-star", help="Desired depth Z* of an, xn, yn."),
     names: str = typer.Option(None, "--names", help="Comma-separated subset of features."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
 ) -> None:
     """Moments, features and their interaction matrices of a mask, frame or polygons."""
-    try:
-        selected = FEATURE_NAMES if names is None else tuple(n.strip() for n in names.split(","))
-        for n in selected:
-            if n not in EQUATIONS:
-                raise InputError(f"unknown feature {n!r}; known: {', '.join(FEATURE_NAMES)}")
-        if (image is None) == (polygons is None):
-            raise InputError("give either an IMAGE or --polygons FILE.json (exactly one)")
-        inputs: list[tuple[str, Moments, tuple]] = []
-        if polygons is not None:
-            for k, (verts, pl) in enumerate(_load_polygons(polygons)):
-                try:
-                    moments = polygon_moments(verts, order=5)
-                except InputError as exc:
-                    raise InputError(
-                        f"{polygons}: polygon {k}: {str(exc).split(': ', 1)[-1]}"
-                    ) from None
-                inputs.append((f"{polygons} polygon {k}", moments, pl))
-        else:
-            if intrinsics is not None and camera is not None:
-                raise InputError("give --intrinsics or --camera, not both")
-            if intrinsics is None and camera is None:
+    selected = FEATURE_NAMES if names is None else name_list(names)
+    for n in selected:
+        if n not in EQUATIONS:
+            raise InputError(f"unknown feature {n!r}; known: {', '.join(FEATURE_NAMES)}")
+    if (image is None) == (polygons is None):
+        raise InputError("give either an IMAGE or --polygons FILE.json (exactly one)")
+    inputs: list[tuple[str, Moments, tuple]] = []
+    if polygons is not None:
+        for k, (verts, pl) in enumerate(_load_polygons(polygons)):
+            try:
+                moments = polygon_moments(verts, order=5)
+            except InputError as exc:
                 raise InputError(
-                    "an image needs camera intrinsics: --intrinsics fx,fy,cx,cy or --camera"
-                )
-            intr = parse_intrinsics(intrinsics) if intrinsics is not None else camera_preset(camera)
-            pl = tuple(parse_numbers(plane, 3, "--plane"))
-            inputs.append((str(image), _image_moments(image, intr, 5), pl))
-        results = []
-        for label, moments, pl in inputs:
-            feats = compute_features(moments, pl, selected, a_star=a_star, z_star=z_star)
-            results.append((label, moments, feats))
-    except InputError as exc:
-        _fail(str(exc))
+                    f"{polygons}: polygon {k}: {str(exc).split(': ', 1)[-1]}"
+                ) from None
+            inputs.append((f"{polygons} polygon {k}", moments, pl))
+    else:
+        if intrinsics is not None and camera is not None:
+            raise InputError("give --intrinsics or --camera, not both")
+        if intrinsics is None and camera is None:
+            raise InputError(
+                "an image needs camera intrinsics: --intrinsics fx,fy,cx,cy or --camera"
+            )
+        intr = parse_intrinsics(intrinsics) if intrinsics is not None else camera_preset(camera)
+        pl = tuple(plane)
+        inputs.append((str(image), _image_moments(image, intr, 5), pl))
+    results = []
+    for label, moments, pl in inputs:
+        feats = compute_features(moments, pl, selected, a_star=a_star, z_star=z_star)
+        results.append((label, moments, feats))
     if as_json:
         doc = {"results": [_result_json(m, f) for _, m, f in results]}
         sys.stdout.write(json.dumps(doc, indent=1) + "\n")
@@ -254,4 +238,3 @@ app.add_typer(train_app, name="train")
 app.add_typer(evaluate_app, name="evaluate")
 app.add_typer(dataset_app, name="dataset")
 app.command("robot-server")(robot_server_command)
-

@@ -1,8 +1,33 @@
-"""Pieces every `momentvs` sub-command shares: one-line errors and the sub-app settings."""
+"""Pieces every `momentvs` command shares: the one number parser, the one error handler (bad
+input exits 2 with one line), the sub-app settings and the option definitions used by several
+commands."""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+
 import typer
+from typer.core import TyperGroup
+
+from momentvs.errors import InputError
+
+try:  # typer vendors click since 0.2x; older typers use click itself
+    from typer._click.exceptions import UsageError
+except ImportError:  # pragma: no cover
+    from click.exceptions import UsageError
+_HELP_ERRORS = tuple(  # "no arguments: show the help" is not an error
+    c for c in UsageError.__subclasses__() if c.__name__ == "NoArgsIsHelpError"
+)
+
+__all__ = [
+    "CliGroup",
+    "fail",
+    "name_list",
+    "numbers",
+    "parse_numbers",
+    "sub_app",
+]
 
 
 def fail(problem) -> None:
@@ -11,13 +36,74 @@ def fail(problem) -> None:
     raise typer.Exit(code=2)
 
 
+class CliGroup(TyperGroup):
+    """A command group whose commands report bad input on one line and exit 2: an
+    :class:`~momentvs.errors.InputError` raised anywhere in a command (its option parsers
+    included) and click's usage errors (a missing option, an unknown one, a value that does
+    not parse) all end as ``error: ...`` on stderr."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except InputError as exc:
+            fail(exc)
+        except UsageError as exc:  # a parser's InputError arrives as click's BadParameter
+            if isinstance(exc, _HELP_ERRORS):
+                raise
+            param, message = getattr(exc, "param", None), getattr(exc, "message", "")
+            message = message.removeprefix("Value error, ")  # typer's validation adds it
+            if param is not None and any(o in message for o in param.opts):
+                fail(message)  # our parsers' messages name the option already
+            fail(exc.format_message())
+
+
 def sub_app(help: str) -> typer.Typer:
-    """A typer sub-app with the project's settings: help without args, plain help text
-    (brackets shown literally), no shell-completion options, no pretty tracebacks."""
+    """A typer (sub-)app with the project's settings: one-line errors (:class:`CliGroup`),
+    help without args, plain help text (brackets shown literally), no shell-completion
+    options, no pretty tracebacks."""
     return typer.Typer(
+        cls=CliGroup,
         help=help,
         no_args_is_help=True,
         add_completion=False,
         pretty_exceptions_enable=False,
         rich_markup_mode=None,
     )
+
+
+def parse_numbers(
+    text: str, what: str, counts: int | tuple[int, ...] | None = None
+) -> tuple[float, ...]:
+    """Comma-separated finite numbers (``counts``: how many are allowed; None: any number,
+    at least one), or InputError naming the option ``what``."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        raise InputError(f"{what} must be comma-separated numbers, got {text!r}") from None
+    allowed = (counts,) if isinstance(counts, int) else counts
+    if allowed is not None and len(values) not in allowed:
+        want = " or ".join(str(c) for c in allowed)
+        raise InputError(f"{what} must be {want} comma-separated numbers, got {len(values)}")
+    if not all(math.isfinite(v) for v in values):
+        raise InputError(f"{what} must be finite numbers, got {text!r}")
+    return values
+
+
+def numbers(what: str, counts: int | tuple[int, ...] | None = None) -> Callable[[str], tuple]:
+    """The option parser (typer's ``parser=``) of :func:`parse_numbers` for option ``what``."""
+
+    def parse(text):
+        if isinstance(text, tuple):  # already parsed (a default given as numbers)
+            return text
+        return parse_numbers(text, what, counts)
+
+    parse.__name__ = "numbers"  # shown by click as the value's type
+    return parse
+
+
+def name_list(text: str | None) -> tuple[str, ...] | None:
+    """``a, b,c`` -> ``("a", "b", "c")`` (empty names dropped); None stays None."""
+    if text is None:
+        return None
+    return tuple(t.strip() for t in str(text).split(",") if t.strip())

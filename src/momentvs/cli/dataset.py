@@ -12,8 +12,7 @@ from pathlib import Path
 
 import typer
 
-from momentvs.cli.common import fail as _fail
-from momentvs.cli.common import sub_app
+from momentvs.cli.common import parse_numbers, sub_app
 from momentvs.errors import InputError
 
 __all__ = ["dataset_app"]
@@ -80,8 +79,6 @@ def generate_command(
                          mode="exact" if exact else "render", workers=workers,
                          chunk_size=chunk_size, resume=resume, progress=advance,
                          moments=moments)  # fmt: skip
-    except InputError as exc:
-        _fail(exc)
     except KeyboardInterrupt:
         typer.echo(f"interrupted: finished chunks are kept in {out}.parts; rerun with --resume",
                    err=True)  # fmt: skip
@@ -151,8 +148,6 @@ def record_command(
         ds.meta.update(profile=profile if frames == "sim" or spec == "sim" else "none",
                        camera=camera)  # fmt: skip
         save_dataset(ds, out)
-    except InputError as exc:
-        _fail(exc)
     finally:
         close = getattr(bot, "close", None)
         if close is not None:
@@ -173,13 +168,10 @@ def clean_command(
     from momentvs.datasets.clean import clean
     from momentvs.datasets.store import load_dataset, save_dataset
 
-    try:
-        _check_out(out)
-        ds = load_dataset(src)
-        cleaned, rep, _ = clean(ds, method=method, drop_invalid=drop_invalid, n_jobs=-1)
-        save_dataset(cleaned, out)
-    except InputError as exc:
-        _fail(exc)
+    _check_out(out)
+    ds = load_dataset(src)
+    cleaned, rep, _ = clean(ds, method=method, drop_invalid=drop_invalid, n_jobs=-1)
+    save_dataset(cleaned, out)
     for line in rep.lines():
         typer.echo(line)
     typer.echo(f"wrote {out}")
@@ -199,25 +191,19 @@ def split_command(
     from momentvs.datasets.split import random_split, thesis_split
     from momentvs.datasets.store import concat, load_dataset, save_dataset
 
-    try:
-        if not out_dir.is_dir():
-            raise InputError(f"--out-dir is not a folder: {out_dir}")
-        syn = [load_dataset(f) for f in files]
-        rl = [load_dataset(f) for f in real]
-        if rule == "thesis":
-            parts = thesis_split(syn, rl, seed=seed, by_segment=by_segment)
-        elif rule == "random":
-            try:
-                fr = [float(v) for v in fractions.split(",")]
-            except ValueError:
-                raise InputError(f"--fractions must be three numbers, got {fractions!r}") from None
-            parts = random_split(concat(syn + rl), fr, seed=seed)
-        else:
-            raise InputError(f"--rule must be thesis or random, got {rule!r}")
-        for name, ds in parts.items():
-            save_dataset(ds, out_dir / f"{name}.npz")
-    except InputError as exc:
-        _fail(exc)
+    if not out_dir.is_dir():
+        raise InputError(f"--out-dir is not a folder: {out_dir}")
+    syn = [load_dataset(f) for f in files]
+    rl = [load_dataset(f) for f in real]
+    if rule == "thesis":
+        parts = thesis_split(syn, rl, seed=seed, by_segment=by_segment)
+    elif rule == "random":
+        fr = list(parse_numbers(fractions, "--fractions", 3))
+        parts = random_split(concat(syn + rl), fr, seed=seed)
+    else:
+        raise InputError(f"--rule must be thesis or random, got {rule!r}")
+    for name, ds in parts.items():
+        save_dataset(ds, out_dir / f"{name}.npz")
     typer.echo(", ".join(f"{k} {v.n}" for k, v in parts.items()) + f" samples in {out_dir}")
 
 
@@ -230,13 +216,10 @@ def info_command(
     from momentvs.datasets.info import plot_histograms, summarize, summary_lines
     from momentvs.datasets.store import load_dataset
 
-    try:
-        ds = load_dataset(src)
-        lines = summary_lines(summarize(ds))
-        if plot is not None:
-            plot_histograms(ds, plot)
-    except InputError as exc:
-        _fail(exc)
+    ds = load_dataset(src)
+    lines = summary_lines(summarize(ds))
+    if plot is not None:
+        plot_histograms(ds, plot)
     for line in lines:
         typer.echo(line)
     if plot is not None:

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import typer
 
-from momentvs.cli.common import fail as _fail
 from momentvs.cli.common import sub_app
 from momentvs.errors import InputError
 
@@ -69,28 +68,25 @@ def train_dnn_command(
     ),  # fmt: skip
 ) -> None:
     """Train the DNN pose features (thesis 5.4): Adam, best model by validation loss."""
-    try:
-        from momentvs.learn.dnn.model import PRESETS
+    from momentvs.learn.dnn.model import PRESETS
 
-        if preset not in PRESETS:
-            raise InputError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
-        kw = {"epochs": epochs, "batch": batch, "lr": lr, "inputs": inputs,
-              "rotation": rotation, "schedule": schedule, "loss": loss,
-              "shared": _layers(shared, "shared"), "trans": _layers(trans, "trans"),
-              "rot": _layers(rot, "rot")}  # fmt: skip
-        cfg = PRESETS[preset].replace(seed=seed, **{k: v for k, v in kw.items() if v is not None})
-        from momentvs.learn.dnn.train import train_files
+    if preset not in PRESETS:
+        raise InputError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
+    kw = {"epochs": epochs, "batch": batch, "lr": lr, "inputs": inputs,
+          "rotation": rotation, "schedule": schedule, "loss": loss,
+          "shared": _layers(shared, "shared"), "trans": _layers(trans, "trans"),
+          "rot": _layers(rot, "rot")}  # fmt: skip
+    cfg = PRESETS[preset].replace(seed=seed, **{k: v for k, v in kw.items() if v is not None})
+    from momentvs.learn.dnn.train import train_files
 
-        def show(r):
-            mark = " *" if r.best else ""
-            typer.echo(f"epoch {r.epoch}/{r.epochs}  train {r.train_loss:.5f}  val "
-                       f"{r.val_loss:.5f}{mark}  lr {r.lr:.2e}  {r.seconds:.1f} s",
-                       err=True)  # fmt: skip
+    def show(r):
+        mark = " *" if r.best else ""
+        typer.echo(f"epoch {r.epoch}/{r.epochs}  train {r.train_loss:.5f}  val "
+                   f"{r.val_loss:.5f}{mark}  lr {r.lr:.2e}  {r.seconds:.1f} s",
+                   err=True)  # fmt: skip
 
-        res = train_files(data, val, cfg, out, resume=resume, threads=threads, progress=show,
-                          init=init)  # fmt: skip
-    except InputError as exc:
-        _fail(exc)
+    res = train_files(data, val, cfg, out, resume=resume, threads=threads, progress=show,
+                      init=init)  # fmt: skip
     m = res.model.meta["metrics"]
     typer.echo(
         f"best epoch {m['best_epoch']} of {m['epochs_run']}: validation loss "
@@ -119,13 +115,10 @@ def evaluate_dnn_command(
     from momentvs.learn.dnn.model import load_model
     from momentvs.setup.reference import dnn_reference
 
-    try:
-        mdl = load_model(model)
-        res = evaluate_model(mdl, load_dataset(data), refine=not no_refine)
-        if plot is not None:
-            plot_actual_vs_predicted(res["_actual"], res["_pred"], plot)
-    except InputError as exc:
-        _fail(exc)
+    mdl = load_model(model)
+    res = evaluate_model(mdl, load_dataset(data), refine=not no_refine)
+    if plot is not None:
+        plot_actual_vs_predicted(res["_actual"], res["_pred"], plot)
     res = {k: v for k, v in res.items() if not k.startswith("_")}
     res["model"] = mdl.path
     if as_json:
@@ -154,14 +147,11 @@ def train_dnn_refine_command(
     from momentvs.learn.dnn.model import load_model
     from momentvs.learn.dnn.refine import fit_refiner
 
-    try:
-        mdl = load_model(model)
-        ds = load_dataset(data)
-        mdl.refiner = fit_refiner(mdl, ds, n=n, iterations=iterations)
-        path = mdl.refiner.save(mdl.path)
-        res = evaluate_model(mdl, ds)
-    except InputError as exc:
-        _fail(exc)
+    mdl = load_model(model)
+    ds = load_dataset(data)
+    mdl.refiner = fit_refiner(mdl, ds, n=n, iterations=iterations)
+    path = mdl.refiner.save(mdl.path)
+    res = evaluate_model(mdl, ds)
     typer.echo(f"wrote {path}; on {data} (its fitting data): average scaled MAE "
                f"{res['network']['average_scaled_mae']:.3e} (network) -> "
                f"{res['average_scaled_mae']:.3e} (refined)")  # fmt: skip
@@ -185,14 +175,11 @@ def tune_dnn_command(
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
     """Random search of thesis 5.2 (Table 5.1's space) with Optuna's random sampler."""
-    try:
-        from momentvs.learn.dnn.tune import tune
+    from momentvs.learn.dnn.tune import tune
 
-        res = tune(data, val, trials=trials, storage=storage, study_name=study, epochs=epochs,
-                   max_train=max_train, seed=seed, threads=threads,
-                   progress=lambda s: typer.echo(s, err=True))  # fmt: skip
-    except InputError as exc:
-        _fail(exc)
+    res = tune(data, val, trials=trials, storage=storage, study_name=study, epochs=epochs,
+               max_train=max_train, seed=seed, threads=threads,
+               progress=lambda s: typer.echo(s, err=True))  # fmt: skip
     if as_json:
         json.dump(res, sys.stdout, indent=1)
         sys.stdout.write("\n")

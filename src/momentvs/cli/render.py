@@ -7,35 +7,22 @@ target on the table at (307.5 mm, 0, 0).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import typer
 
+from momentvs.cli.common import numbers
 from momentvs.errors import InputError
 
-__all__ = ["parse_pose_mm_deg", "render_app", "render_command"]
-
-
-def parse_pose_mm_deg(text: str) -> tuple[float, ...]:
-    """Parse ``"x,y,z,rx,ry,rz"`` (mm, degrees) into six finite floats, or raise InputError."""
-    parts = [p.strip() for p in str(text).split(",")]
-    try:
-        values = tuple(float(p) for p in parts)
-    except ValueError:
-        raise InputError(
-            f"--pose must be six numbers x,y,z,rx,ry,rz (mm, deg), got {text!r}"
-        ) from None
-    if len(values) != 6:
-        raise InputError(f"--pose must be six numbers x,y,z,rx,ry,rz (mm, deg), got {len(values)}")
-    if not all(math.isfinite(v) for v in values):
-        raise InputError(f"--pose must be finite numbers, got {text!r}")
-    return values
+__all__ = ["render_command"]
 
 
 def render_command(
     pose: str = typer.Option(
-        ..., "--pose", help="Camera pose in the base frame: x,y,z,rx,ry,rz (mm, degrees)."
+        ...,
+        "--pose",
+        parser=numbers("--pose", 6),
+        help="Camera pose in the base frame: x,y,z,rx,ry,rz (mm, degrees).",
     ),
     camera: str = typer.Option("d415-640x480", "--camera", help="Camera preset."),
     target: str = typer.Option("pin", "--target", help="Shipped target name or a JSON file."),
@@ -44,27 +31,18 @@ def render_command(
     output: Path = typer.Option(..., "-o", "--output", help="Image file to write (.png)."),
 ) -> None:
     """Render one RGB frame of the target seen from a camera pose and write it to a file."""
-    try:
-        import cv2
+    import cv2
 
-        from momentvs.geometry import pose_from_thesis
-        from momentvs.sim.render import Renderer
+    from momentvs.geometry import pose_from_thesis
+    from momentvs.sim.render import Renderer
 
-        values = parse_pose_mm_deg(pose)
-        renderer = Renderer(target=target, intrinsics=camera, profile=profile, seed=seed)
-        frame = renderer.render(camera_pose=pose_from_thesis(*values))
-        if output.suffix.lower() not in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm"):
-            raise InputError(f"-o needs an image file name (.png, .jpg, ...), got {str(output)!r}")
-        if not output.parent.exists():
-            raise InputError(f"output folder does not exist: {output.parent}")
-        if not cv2.imwrite(str(output), frame[:, :, ::-1]):
-            raise InputError(f"could not write {output}")
-    except InputError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(code=2) from None
+    renderer = Renderer(target=target, intrinsics=camera, profile=profile, seed=seed)
+    frame = renderer.render(camera_pose=pose_from_thesis(*pose))
+    if output.suffix.lower() not in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm"):
+        raise InputError(f"-o needs an image file name (.png, .jpg, ...), got {str(output)!r}")
+    if not output.parent.exists():
+        raise InputError(f"output folder does not exist: {output.parent}")
+    if not cv2.imwrite(str(output), frame[:, :, ::-1]):
+        raise InputError(f"could not write {output}")
     h, w = frame.shape[:2]
     typer.echo(f"wrote {output} ({w}x{h}, target {renderer.target.name}, {renderer.profile.name})")
-
-
-render_app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
-render_app.command("render")(render_command)

@@ -13,9 +13,7 @@ import math
 import numpy as np
 import typer
 
-from momentvs.cli.common import fail as _fail
-from momentvs.cli.common import sub_app
-from momentvs.errors import InputError
+from momentvs.cli.common import numbers, sub_app
 from momentvs.geometry import pose_from_thesis, pose_to_thesis
 from momentvs.robot import pose_error_of, solve_ik, vp6242
 
@@ -24,34 +22,19 @@ robot_app = sub_app(
 )
 
 
-def _numbers(text: str, count: int, what: str) -> np.ndarray:
-    parts = [p.strip() for p in text.split(",")]
-    if len(parts) != count:
-        raise InputError(f"{what} needs {count} comma-separated numbers, got {len(parts)}")
-    try:
-        vals = np.array([float(p) for p in parts])
-    except ValueError:
-        raise InputError(f"{what} must be numbers, got {text!r}") from None
-    if not np.all(np.isfinite(vals)):
-        raise InputError(f"{what} must be finite numbers, got {text!r}")
-    return vals
-
-
 @robot_app.command()
 def fk(
-    q: str = typer.Option(..., "--q", help="six joint angles q1,...,q6 in degrees"),
+    q: str = typer.Option(
+        ..., "--q", parser=numbers("--q", 6), help="six joint angles q1,...,q6 in degrees"
+    ),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ):
     """Camera pose (x, y, z mm; rx, ry, rz deg) for joint angles in degrees.
 
     Exit code 2 on bad input; joints outside the limits are reported (not clamped).
     """
-    try:
-        q_deg = _numbers(q, 6, "--q")
-    except InputError as e:
-        _fail(e)
     robot = vp6242()
-    q_rad = np.radians(q_deg)
+    q_rad = np.radians(q)
     pose = pose_to_thesis(robot.fkine(q_rad))
     inside = bool(robot.within_limits(q_rad))
     if as_json:
@@ -67,7 +50,9 @@ def fk(
 
 @robot_app.command()
 def ik(
-    pose: str = typer.Option(..., "--pose", help="camera pose x,y,z (mm),rx,ry,rz (deg)"),
+    pose: str = typer.Option(
+        ..., "--pose", parser=numbers("--pose", 6), help="camera pose x,y,z (mm),rx,ry,rz (deg)"
+    ),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ):
     """Joint angles (deg) for a camera pose, within the joint limits.
@@ -76,13 +61,9 @@ def ik(
     against the pose) and exits 0 whether or not the pose is reachable. Without --json an
     unreachable pose prints a message and exits 1. Bad input exits 2.
     """
-    try:
-        p = _numbers(pose, 6, "--pose")
-        T = pose_from_thesis(*p)
-        robot = vp6242()
-        res = solve_ik(robot, T)
-    except InputError as e:
-        _fail(e)
+    T = pose_from_thesis(*pose)
+    robot = vp6242()
+    res = solve_ik(robot, T)
     _, em, er = pose_error_of(robot, T, res.q)
     q_deg = [float(v) for v in np.degrees(res.q)]
     if as_json:

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from momentvs.errors import InputError
+from momentvs.learn.dnn.files import read_json
 from momentvs.learn.dnn.inputs import INPUT_SETS, POSE_NAMES, input_matrix, input_vector
 
 __all__ = [
@@ -344,20 +345,6 @@ class DNNModel:
         tmpj.write_text(json.dumps(self.to_json(), indent=1) + "\n")
         os.replace(tmpj, folder / "model.json")
         return folder
-
-
-def read_json(path: Path, fmt: str, version: int, kind: str) -> dict:
-    """A JSON object of format ``fmt``, refused (InputError naming ``path``) when unreadable,
-    of another format, or of a version newer than ``version``."""
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: unreadable ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != fmt:
-        raise InputError(f"{path}: not a {fmt} {kind}")
-    if int(doc.get("version", 0)) > version:
-        raise InputError(f"{path}: {kind} version {doc['version']} is newer than {version}")
-    return doc
 
 
 _META_SKIP = ("format", "version", "config", "inputs", "outputs", "normalization")

@@ -145,7 +145,7 @@ def load_refiner(folder) -> Refiner | None:
     path = Path(folder) / REFINE_FILE
     if not path.is_file():
         return None
-    from momentvs.learn.dnn.model import read_json
+    from momentvs.learn.dnn.files import read_json
 
     doc = read_json(path, FORMAT, VERSION, "refinement")
     if doc.get("features") != list(FEATURES) or doc.get("steps") != list(STEPS):

@@ -1,0 +1,24 @@
+"""One reader for the versioned JSON files of a model (``model.json``, ``refine.json``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from momentvs.errors import InputError
+
+__all__ = ["read_json"]
+
+
+def read_json(path: Path, fmt: str, version: int, kind: str) -> dict:
+    """A JSON object of format ``fmt``, refused (InputError naming ``path``) when unreadable,
+    of another format, or of a version newer than ``version``."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: unreadable ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != fmt:
+        raise InputError(f"{path}: not a {fmt} {kind}")
+    if int(doc.get("version", 0)) > version:
+        raise InputError(f"{path}: {kind} version {doc['version']} is newer than {version}")
+    return doc
