@@ -1,0 +1,62 @@
+"""Behaviour pins of data-set generation across refactors.
+
+The figures below were computed by the code as it stood before the house redesign (commit
+5e17478), with `momentvs dataset generate` and the same arguments: a refactor must give the
+same samples. The byte-for-byte check of the whole file holds where the numerical libraries
+are the ones the pin was made with (numpy 2.4.6, numba 0.68.1); elsewhere the values are
+compared to 1e-12.
+"""
+
+import hashlib
+
+import numba
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from momentvs.cli import app
+
+PINS = {
+    "exact": (
+        ["--n", "3000", "--seed", "7", "--exact"],
+        dict(n=3000, valid=3000, m00_sum=132.87943727303062, row=3,
+             m=(0.018742327701042123, 0.0002823952301944013, -6.633178041353362e-06),
+             area_px_sum=49687799.32589401, source="exact", profile="none"),
+        "cec6f144d3a2d612d026647f2c520a1f584d97507f95a2ef6d672b24abf31474",
+    ),
+    "render_clean": (
+        ["--n", "300", "--seed", "3", "--render"],
+        dict(n=300, valid=300, m00_sum=12.591067496223362, row=3,
+             m=(0.04937268714286228, 0.0020721637065869328, -4.805558147455139e-05),
+             area_px_sum=4631376.5, source="render", profile="clean"),
+        "43b53532a3397eea05d572080e539451fe5cf35267fe623a7f6c60be348dfbe1",
+    ),
+    "render_realistic_coverage": (
+        ["--n", "200", "--seed", "4", "--render", "--profile", "realistic", "--moments",
+         "coverage"],
+        dict(n=200, valid=200, m00_sum=9.580487919515686, row=3,
+             m=(0.05013500315598559, 0.0005051115883752204, 2.63264013195117e-05),
+             area_px_sum=3525521.0, source="render", profile="realistic"),
+        "7835a2b6c9b96682e510407dbe4ce74c99f7e30a858a94547413d0d18bb7bc18",
+    ),
+}  # fmt: skip
+SAME_LIBRARIES = np.__version__ == "2.4.6" and numba.__version__ == "0.68.1"
+
+
+@pytest.mark.parametrize("name", list(PINS))
+def test_generated_data_set_equals_the_pinned_one(name, tmp_path):
+    args, want, sha = PINS[name]
+    out = tmp_path / f"{name}.npz"
+    r = CliRunner().invoke(app, ["dataset", "generate", *args, "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    d = np.load(out, allow_pickle=False)
+    v = d["valid"]
+    assert (len(v), int(v.sum())) == (want["n"], want["valid"])
+    assert str(d["source"]) == want["source"] and str(d["profile"]) == want["profile"]
+    np.testing.assert_allclose(np.nansum(d["m"][v][:, 0, 0]), want["m00_sum"], rtol=1e-12)
+    np.testing.assert_allclose(d["area_px"][v].sum(), want["area_px_sum"], rtol=1e-12)
+    i = int(np.flatnonzero(v)[want["row"]])
+    m = d["m"][i]
+    np.testing.assert_allclose((m[0, 0], m[1, 0], m[2, 1]), want["m"], rtol=1e-12)
+    if SAME_LIBRARIES:
+        assert hashlib.sha256(out.read_bytes()).hexdigest() == sha
