@@ -58,7 +58,7 @@ def test_features_json_of_polygons_matches_the_library_at_full_precision(polygon
     doc = json.loads(result.stdout)
     assert len(doc["results"]) == 2
     for res, poly, plane in zip(doc["results"], polys, ([0.2, -0.4, 3.0], [0, 0, 1]), strict=True):
-        assert set(res) == {"moments", "features", "interaction"}
+        assert set(res) == {"plane", "moments", "features", "interaction"}
         M = polygon_moments(poly)
         F = compute_features(M, plane, a_star=0.01)
         assert res["moments"]["m00"] == float(M.m00)
@@ -186,3 +186,21 @@ def test_features_of_a_rendered_rgb_frame_use_the_image_pipeline(tmp_path):
     cv2.imwrite(str(black), np.zeros((480, 640, 3), np.uint8) + [0, 0, 90])
     result = runner.invoke(app, ["features", str(black), "--camera", "d415-640x480"])
     assert result.exit_code == 2 and "no usable target" in result.stderr
+
+
+def test_features_says_which_plane_its_interaction_matrices_use(tmp_path):
+    """Without --plane, L is that of a plane 1 m away: the table says so; --json carries it.
+    At Z = 0.3 m, L(xg, vx) = -1/Z = -3.33 (eq. 2.37 at A = B = 0)."""
+    mask = np.zeros((480, 640), np.uint8)
+    cv2.circle(mask, (320, 240), 40, 255, -1)
+    path = tmp_path / "disc.png"
+    cv2.imwrite(str(path), mask)
+    base = ["features", str(path), "--camera", "d415-640x480", "--names", "xg"]
+    r = runner.invoke(app, base)
+    assert r.exit_code == 0 and "Z = 1 m" in r.output and "the default --plane" in r.output
+    r = runner.invoke(app, [*base, "--plane", "0,0,3.3333333333", "--json"])
+    res = json.loads(r.output)["results"][0]
+    assert res["plane"] == [0.0, 0.0, 3.3333333333]
+    assert res["interaction"]["xg"][0] == pytest.approx(-3.3333333333)
+    r = runner.invoke(app, [*base, "--plane", "0,0,3.3333333333"])
+    assert "Z = 0.3 m" in r.output and "the default" not in r.output
