@@ -204,3 +204,36 @@ def test_features_says_which_plane_its_interaction_matrices_use(tmp_path):
     assert res["interaction"]["xg"][0] == pytest.approx(-3.3333333333)
     r = runner.invoke(app, [*base, "--plane", "0,0,3.3333333333"])
     assert "Z = 0.3 m" in r.output and "the default" not in r.output
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ('{"polygons": ' + "[" * 100_000 + "]" * 100_000 + "}", "nested too deeply"),
+        ('{"polygons": [{"vertices": [[0, 0], [1, 0], [0, 1]], "plane": [0, 0, '
+         + "1" * 5000 + "]}]}", "unreadable number"),
+        ('{"polygons": [{"vertices": [[0, 0], [1e200, 0], [0, 1e200]]}]}', "moments overflow"),
+        ('{"polygons": [{"vertices": [[0, 0], [0.1, 0], [0, 0.1]], "plane": [0, 0, 0]}]}',
+         "behind the camera or at infinity"),
+        ('{"polygons": [{"vertices": [[0, 0], [0.1, 0], [0, 0.1]], "plane": [0, 0, -1]}]}',
+         "gives 1/Z = -1"),
+    ],
+)  # fmt: skip
+def test_hostile_polygon_files_exit_2_with_one_line(tmp_path, text, message):
+    path = tmp_path / "polys.json"
+    path.write_text(text)
+    r = runner.invoke(app, ["features", "--polygons", str(path)])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], r.stderr
+
+
+def test_negative_seed_is_refused_on_one_line(tmp_path):
+    for args in (
+        ["render", "--pose", "307.5,0,300,180,0,0", "-o", str(tmp_path / "f.png"), "--seed", "-1"],
+        ["dataset", "generate", "--n", "10", "--out", str(tmp_path / "d.npz"), "--seed", "-3"],
+    ):
+        r = runner.invoke(app, args)
+        assert r.exit_code == 2 and r.stderr.count("\n") == 1, r.output
+        assert r.stderr.startswith("error: ") and "--seed" in r.stderr
+    assert not (tmp_path / "d.npz").exists() and not list(tmp_path.iterdir())

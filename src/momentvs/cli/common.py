@@ -22,6 +22,7 @@ _HELP_ERRORS = tuple(  # "no arguments: show the help" is not an error
 
 __all__ = [
     "CliGroup",
+    "seed_option",
     "fail",
     "name_list",
     "numbers",
@@ -107,3 +108,9 @@ def name_list(text: str | None) -> tuple[str, ...] | None:
     if text is None:
         return None
     return tuple(t.strip() for t in str(text).split(",") if t.strip())
+
+
+def seed_option(default: int | None = 0, help: str = "Seed of the random numbers (>= 0).") -> int:
+    """The ``--seed`` option of every command: a non-negative integer (numpy's SeedSequence
+    takes no negative seed; a negative one is refused on one line)."""
+    return typer.Option(default, "--seed", min=0, help=help)

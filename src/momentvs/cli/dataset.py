@@ -12,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-from momentvs.cli.common import parse_numbers, sub_app
+from momentvs.cli.common import parse_numbers, seed_option, sub_app
 from momentvs.errors import InputError
 
 __all__ = ["dataset_app"]
@@ -50,7 +50,7 @@ def _progress(total: int, what: str):
 def generate_command(
     n: int = typer.Option(..., "--n", help="Number of samples."),
     out: Path = typer.Option(..., "--out", help="Output .npz file."),
-    seed: int = typer.Option(0, "--seed", help="Master seed."),
+    seed: int = seed_option(0, "Master seed (>= 0)."),
     camera: str = typer.Option("d415-640x480", "--camera", help="Camera preset."),
     target: str = typer.Option("pin", "--target", help="Shipped target name or a JSON file."),
     profile: str = typer.Option("clean", "--profile", help="Render profile: clean or realistic."),
@@ -94,7 +94,7 @@ def generate_command(
 def record_command(
     goals: int = typer.Option(..., "--goals", help="Number of random goal poses to visit."),
     out: Path = typer.Option(..., "--out", help="Output .npz file."),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = seed_option(0),
     camera: str = typer.Option("d415-640x480", "--camera", help="Camera preset."),
     target: str = typer.Option("pin", "--target", help="Shipped target name or a JSON file."),
     profile: str = typer.Option("realistic", "--profile", help="Render profile of the sim."),
@@ -185,7 +185,7 @@ def split_command(
     rule: str = typer.Option("thesis", "--rule", help="thesis or random."),
     fractions: str = typer.Option("0.8,0.1,0.1", "--fractions", help="Random rule: t,v,t."),
     by_segment: bool = typer.Option(False, "--by-segment", help="Keep recorded motions whole."),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = seed_option(0),
 ) -> None:
     """Split into train/val/test: the thesis' rule (3.4) or a plain random split."""
     from momentvs.datasets.split import random_split, thesis_split

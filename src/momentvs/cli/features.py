@@ -45,6 +45,12 @@ def _load_polygons(path: Path) -> list[tuple[np.ndarray, tuple[float, float, flo
         raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
     except json.JSONDecodeError as exc:
         raise InputError(f"{path} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
+    except RecursionError:
+        raise InputError(f"{path}: JSON nested too deeply (expected polygons of [x, y])") from None
+    except ValueError as exc:  # e.g. an integer of thousands of digits
+        raise InputError(
+            f"{path}: unreadable number in the JSON ({str(exc).split(';')[0]})"
+        ) from None
     if not isinstance(data, dict) or not isinstance(data.get("polygons"), list):
         raise InputError(f'{path}: expected {{"polygons": [{{"vertices": [[x, y], ...]}}, ...]}}')
     if not data["polygons"]:
@@ -111,6 +117,25 @@ def _image_moments(path: Path, intrinsics: Intrinsics, order: int) -> Moments:
     if not mask.any():
         raise InputError(f"{path}: empty mask, no pixel belongs to the object")
     return mask_moments(mask, intrinsics, order=order)
+
+
+def _check_view(label: str, moments: Moments, plane) -> None:
+    """Refuse what would give meaningless numbers: moments that overflow (coordinates far
+    outside the normalized image plane) or a plane that puts the target's centroid behind
+    the camera or at infinity (1/Z = A xg + B yg + C must be > 0, eq. 2.29)."""
+    if not (np.all(np.isfinite(moments.m)) and np.all(np.isfinite(moments.mu))):
+        raise InputError(
+            f"{label}: its moments overflow; vertices are expected in normalized image "
+            "coordinates (x = (u - cx)/fx, of order 1), not at such magnitudes"
+        )
+    a, b, c = plane
+    inv_z = a * float(moments.xg) + b * float(moments.yg) + c
+    if not inv_z > 0:
+        raise InputError(
+            f"{label}: the plane ({a:g}, {b:g}, {c:g}) gives 1/Z = {inv_z:g} at the centroid, "
+            "so the target would be behind the camera or at infinity; expected 1/Z > 0 "
+            "(e.g. --plane 0,0,3.333 for a target 300 mm away, parallel to the image)"
+        )
 
 
 def _plane_line(plane, defaulted: bool) -> str:
@@ -188,7 +213,8 @@ def features_command(
     if polygons is not None:
         for k, (verts, pl) in enumerate(_load_polygons(polygons)):
             try:
-                moments = polygon_moments(verts, order=5)
+                with np.errstate(over="ignore", invalid="ignore"):  # refused below if so
+                    moments = polygon_moments(verts, order=5)
             except InputError as exc:
                 raise InputError(
                     f"{polygons}: polygon {k}: {str(exc).split(': ', 1)[-1]}"
@@ -207,6 +233,7 @@ def features_command(
         inputs.append((str(image), _image_moments(image, intr, 5), pl))
     results = []
     for label, moments, pl in inputs:
+        _check_view(label, moments, pl)
         feats = compute_features(moments, pl, selected, a_star=a_star, z_star=z_star)
         results.append((label, moments, feats, pl))
     if as_json:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import typer
 
-from momentvs.cli.common import sub_app
+from momentvs.cli.common import seed_option, sub_app
 from momentvs.errors import InputError
 
 __all__ = ["evaluate_app", "evaluate_dnn_command", "train_app", "train_dnn_command",
@@ -50,7 +50,7 @@ def train_dnn_command(
     epochs: int = typer.Option(None, "--epochs", help="Epochs (preset's default)."),
     batch: int = typer.Option(None, "--batch", help="Batch size (Table 5.1: 512)."),
     lr: float = typer.Option(None, "--lr", help="Learning rate (Table 5.1: 1e-3)."),
-    seed: int = typer.Option(0, "--seed", help="Initialization and shuffling seed."),
+    seed: int = seed_option(0, "Initialization and shuffling seed (>= 0)."),
     inputs: str = typer.Option(None, "--inputs", help="moments10, thesis15 or extended."),
     rotation: str = typer.Option(None, "--rotation", help="euler (thesis) or r6d."),
     shared: str = typer.Option(None, "--shared", help="Shared layer sizes, e.g. 80,224."),
@@ -170,7 +170,7 @@ def tune_dnn_command(
     study: str = typer.Option("dnn", "--study", help="Study name in the storage."),
     epochs: int = typer.Option(20, "--epochs", help="Epochs per trial."),
     max_train: int = typer.Option(None, "--max-train", help="Use at most N training samples."),
-    seed: int = typer.Option(None, "--seed", help="Sampler seed (default: random)."),
+    seed: int = seed_option(None, "Sampler seed (>= 0; default: random)."),
     threads: int = typer.Option(None, "--threads", help="torch CPU threads (default <= 2)."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import typer
 
-from momentvs.cli.common import numbers
+from momentvs.cli.common import numbers, seed_option
 from momentvs.errors import InputError
 
 __all__ = ["render_command"]
@@ -27,7 +27,7 @@ def render_command(
     camera: str = typer.Option("d415-640x480", "--camera", help="Camera preset."),
     target: str = typer.Option("pin", "--target", help="Shipped target name or a JSON file."),
     profile: str = typer.Option("clean", "--profile", help="clean or realistic."),
-    seed: int | None = typer.Option(None, "--seed", help="Seed of the realistic profile."),
+    seed: int | None = seed_option(None, "Seed of the realistic profile (>= 0; default: random)."),
     output: Path = typer.Option(..., "-o", "--output", help="Image file to write (.png)."),
 ) -> None:
     """Render one RGB frame of the target seen from a camera pose and write it to a file."""
