@@ -30,20 +30,33 @@ def _check_out(out: Path) -> None:
 
 @contextmanager
 def _progress(total: int, what: str):
-    """A rich progress bar on stderr; yields ``advance(k)``."""
+    """A rich progress bar on stderr, shown from the first ``advance(k)`` it yields (so a
+    run refused before any work prints only its error line)."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
-    with Progress(
+    bar = Progress(
         "[progress.description]{task.description}",
         BarColumn(),
         MofNCompleteColumn(),
         TimeRemainingColumn(),
         console=Console(stderr=True),
         transient=True,
-    ) as bar:
-        task = bar.add_task(what, total=total)
-        yield lambda k: bar.advance(task, k)
+    )
+    task = None
+
+    def advance(k: int) -> None:
+        nonlocal task
+        if task is None:
+            bar.start()
+            task = bar.add_task(what, total=total)
+        bar.advance(task, k)
+
+    try:
+        yield advance
+    finally:
+        if task is not None:
+            bar.stop()
 
 
 @dataset_app.command("generate")

@@ -20,7 +20,9 @@ stored ``camera_pose`` is the commanded one, as a robot's reading would be.
 
 from __future__ import annotations
 
+import contextlib
 import errno
+import fcntl
 import functools
 import json
 import multiprocessing as mp
@@ -425,15 +427,39 @@ def generate(
     cfg = GenerateConfig(int(n), int(seed), camera, str(target), profile, mode,
                          int(chunk_size or DEFAULT_CHUNK.get(mode, 2048)), moments)  # fmt: skip
     tgt, _ = _check_config(cfg)
-    if not out.parent.exists():
+    if not out.parent.is_dir():
         raise InputError(f"output folder does not exist: {out.parent}")
+    if not os.access(out.parent, os.W_OK):
+        raise InputError(f"output folder is not writable: {out.parent}")
     parts = _parts_dir(out)
+    if not parts.exists():
+        _check_room(out.parent, _layout(cfg).size)
     _open_parts(parts, cfg, resume)
+    with _exclusive(parts):
+        return _generate_into(out, parts, cfg, tgt, workers, progress, stop_after_chunks)
+
+
+def _generate_into(out, parts, cfg, tgt, workers, progress, stop_after) -> GenerateSummary:
+    """The run of :func:`generate` once ``parts`` is locked. A failure before this run has
+    a finished chunk (a full disk, an interruption, a bad setting found late) removes what
+    it allocated, so the disk is as it was and a later run starts clean; after that the
+    finished chunks stay for ``--resume``."""
     data, journal = parts / _DATA, parts / _JOURNAL
     known = _verified_chunks(cfg, data, journal)
-    if not known:  # a new partial file, of its final layout's size, and an empty journal
-        _allocate(data, _layout(cfg).size)
-        journal.write_text(json.dumps(_layout(cfg).signature()) + "\n")
+    fresh = not known
+    try:
+        if fresh:  # a new partial file, of its final layout's size, and an empty journal
+            _allocate(data, _layout(cfg).size)
+            journal.write_text(json.dumps(_layout(cfg).signature()) + "\n")
+        return _run_chunks(out, parts, cfg, tgt, workers, progress, stop_after, known)
+    except BaseException:
+        if fresh and not known:  # ``known`` gains every chunk this run finishes
+            shutil.rmtree(parts, ignore_errors=True)
+        raise
+
+
+def _run_chunks(out, parts, cfg, tgt, workers, progress, stop_after, known) -> GenerateSummary:
+    data, journal = parts / _DATA, parts / _JOURNAL
     counts = dict.fromkeys(REASONS, 0)
     for _, c in known.values():
         for r, v in zip(REASONS, c, strict=True):
@@ -452,11 +478,39 @@ def generate(
         if progress:
             progress(cfg.chunk_len(k))
 
-    _compute(cfg, todo, (str(data), str(journal)), workers, record, stop_after_chunks)
+    _compute(cfg, todo, (str(data), str(journal)), workers, record, stop_after)
     _finish(data, cfg, tgt, known)
     os.replace(data, out)
     shutil.rmtree(parts)
     return GenerateSummary(out, cfg.n, counts, len(todo), reused)
+
+
+def _check_room(folder: Path, size: int) -> None:
+    """Refuse, before anything is written, a data set that does not fit on its disk."""
+    free = shutil.disk_usage(folder).free
+    if size > free:
+        raise InputError(
+            f"the data set needs {size / 1e9:.3g} GB and {folder} has {free / 1e9:.3g} GB "
+            "free; nothing was written (choose a smaller --n or another folder)"
+        )
+
+
+@contextlib.contextmanager
+def _exclusive(parts: Path):
+    """Hold an exclusive lock on ``parts`` for the run: a second run into the same output
+    (a concurrent ``--resume``) is refused instead of writing the same rows."""
+    fh = open(parts / "lock", "w")  # held for the whole run
+    try:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise InputError(
+                f"{parts} is in use by another run writing the same output; wait for it to "
+                "finish (or stop it) before resuming"
+            ) from None
+        yield
+    finally:
+        fh.close()
 
 
 def _allocate(path: Path, size: int) -> None:
