@@ -22,6 +22,7 @@ _HELP_ERRORS = tuple(  # "no arguments: show the help" is not an error
 
 __all__ = [
     "CliGroup",
+    "check_output_file",
     "seed_option",
     "fail",
     "name_list",
@@ -101,6 +102,26 @@ def numbers(what: str, counts: int | tuple[int, ...] | None = None) -> Callable[
 
     parse.__name__ = "numbers"  # shown by click as the value's type
     return parse
+
+
+def check_output_file(path, what: str, suffixes: tuple[str, ...] = ()) -> None:
+    """Refuse, before a run, an output file that could not be written: its folder missing or
+    not writable, the path a folder, or (``suffixes``) the wrong kind of file."""
+    import os
+    from pathlib import Path
+
+    if path is None:
+        return
+    p = Path(path)
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise InputError(f"{what} must name a {' or '.join(suffixes)} file, got {str(p)!r}")
+    if p.is_dir():
+        raise InputError(f"{what} names a folder, expected a file: {p}")
+    folder = p.parent
+    if not folder.is_dir():
+        raise InputError(f"{what}: output folder does not exist: {folder}")
+    if not os.access(folder, os.W_OK):
+        raise InputError(f"{what}: output folder is not writable: {folder}")
 
 
 def name_list(text: str | None) -> tuple[str, ...] | None:

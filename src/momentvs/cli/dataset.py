@@ -12,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-from momentvs.cli.common import parse_numbers, seed_option, sub_app
+from momentvs.cli.common import check_output_file, parse_numbers, seed_option, sub_app
 from momentvs.errors import InputError
 
 __all__ = ["dataset_app"]
@@ -229,6 +229,7 @@ def info_command(
     from momentvs.datasets.info import plot_histograms, summarize, summary_lines
     from momentvs.datasets.store import load_dataset
 
+    check_output_file(plot, "--plot", (".png", ".pdf", ".svg"))
     ds = load_dataset(src)
     lines = summary_lines(summarize(ds))
     if plot is not None:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import typer
 
-from momentvs.cli.common import seed_option, sub_app
+from momentvs.cli.common import check_output_file, seed_option, sub_app
 from momentvs.errors import InputError
 
 __all__ = ["evaluate_app", "evaluate_dnn_command", "train_app", "train_dnn_command",
@@ -115,6 +115,7 @@ def evaluate_dnn_command(
     from momentvs.learn.dnn.model import load_model
     from momentvs.setup.reference import dnn_reference
 
+    check_output_file(plot, "--plot", (".png", ".pdf", ".svg"))
     mdl = load_model(model)
     res = evaluate_model(mdl, load_dataset(data), refine=not no_refine)
     if plot is not None:

@@ -377,11 +377,17 @@ def load_model(path=None) -> DNNModel:
             weights = {k: z[k] for k in z.files}
     except Exception as exc:
         raise InputError(f"{w_path}: unreadable weights ({exc})") from None
+    for k, w in weights.items():
+        if w.dtype.kind != "f" or not np.all(np.isfinite(w)):
+            raise InputError(f"{w_path}: weight {k!r} is not all finite numbers (a corrupt model)")
     norm = doc.get("normalization", {})
     try:
         stats = {k: np.asarray(norm[k], float) for k in ("x_mean", "x_std", "y_mean", "y_std")}
     except (KeyError, TypeError, ValueError):
         raise InputError(f"{cfg_path}: missing or bad normalization") from None
+    for k, v in stats.items():
+        if not np.all(np.isfinite(v)) or (k.endswith("std") and not np.all(v > 0)):
+            raise InputError(f"{cfg_path}: normalization {k!r} must be finite (std > 0)")
     meta = {k: v for k, v in doc.items() if k not in _META_SKIP}
     from momentvs.learn.dnn.refine import load_refiner
 

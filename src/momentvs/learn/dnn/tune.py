@@ -16,6 +16,7 @@ from the OS).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 
 import numpy as np
@@ -52,6 +53,18 @@ def suggest_config(trial, epochs: int, inputs: str = "thesis15"):
     )  # fmt: skip
 
 
+def redact_url(text: str | None, url: str | None = None) -> str | None:
+    """``text`` with the password of a database URL (``scheme://user:password@host``) as
+    ``***``; with ``url``, also every verbatim occurrence of that URL's password."""
+    if text is None:
+        return None
+    out = re.sub(r"(//[^:/@\s]+):[^@/\s]*@", r"\1:***@", text)
+    m = re.search(r"//[^:/@\s]+:([^@/\s]+)@", url or "")
+    if m and m.group(1):
+        out = out.replace(m.group(1), "***")
+    return out
+
+
 def tune(
     train_path,
     val_path,
@@ -84,7 +97,8 @@ def tune(
             sampler=optuna.samplers.RandomSampler(seed=seed), load_if_exists=True,
         )  # fmt: skip
     except Exception as exc:  # bad URL, unreachable database
-        raise InputError(f"cannot open study {study_name!r} in {storage!r}: {exc}") from None
+        where, why = redact_url(storage), redact_url(str(exc), storage)
+        raise InputError(f"cannot open study {study_name!r} in {where!r}: {why}") from None
 
     def objective(trial):
         cfg = suggest_config(trial, epochs)
@@ -99,7 +113,7 @@ def tune(
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     return {
         "study": study_name,
-        "storage": storage,
+        "storage": redact_url(storage),
         "n_trials": len(done),
         "best_value": float(study.best_value),
         "best_params": study.best_params,

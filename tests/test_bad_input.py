@@ -1,0 +1,62 @@
+"""Bad input a careful user would try: exit 2 with one line naming the problem, checked
+before any long work, and no secret echoed."""
+
+import shutil
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from momentvs.cli import app
+from momentvs.errors import InputError
+from momentvs.learn.dnn.model import DEFAULT_MODEL_DIR, load_model
+from momentvs.learn.dnn.tune import redact_url
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def small_set(tmp_path_factory):
+    out = tmp_path_factory.mktemp("data") / "d.npz"
+    r = runner.invoke(app, ["dataset", "generate", "--n", "300", "--exact", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def _one_line_error(r, *words):
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["dataset", "info", "{data}", "--plot", "{tmp}/missing/hist.png"],
+        ["evaluate", "dnn", "--data", "{data}", "--plot", "{tmp}/missing/avp.png"],
+    ],
+)
+def test_plots_into_a_missing_folder_are_refused_before_the_work(tmp_path, small_set, args):
+    args = [a.format(data=small_set, tmp=tmp_path) for a in args]
+    _one_line_error(runner.invoke(app, args), "--plot", "does not exist")
+
+
+def test_a_model_with_a_nan_weight_is_named_as_such(tmp_path):
+    folder = tmp_path / "model"
+    shutil.copytree(DEFAULT_MODEL_DIR, folder)
+    with np.load(folder / "weights.npz") as z:
+        w = {k: z[k].copy() for k in z.files}
+    name = sorted(w)[0]
+    w[name].flat[3] = np.nan
+    np.savez(folder / "weights.npz", **w)
+    with pytest.raises(InputError, match=f"weight '{name}' is not all finite"):
+        load_model(folder)
+
+
+def test_a_storage_password_is_never_echoed():
+    url = "postgresql://bob:s3cret@db.invalid:5432/optuna"
+    assert redact_url(url) == "postgresql://bob:***@db.invalid:5432/optuna"
+    assert "s3cret" not in redact_url("FATAL: password s3cret for bob", url)
+    assert redact_url("sqlite:///study.db") == "sqlite:///study.db"
