@@ -60,3 +60,28 @@ def test_a_storage_password_is_never_echoed():
     assert redact_url(url) == "postgresql://bob:***@db.invalid:5432/optuna"
     assert "s3cret" not in redact_url("FATAL: password s3cret for bob", url)
     assert redact_url("sqlite:///study.db") == "sqlite:///study.db"
+
+
+def test_an_unwritable_numba_cache_falls_back_to_a_writable_one(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from momentvs.compiled import configure_numba_cache
+
+    env = {}  # a read-only install: the package's __pycache__ cannot be written
+    chosen = configure_numba_cache(env, package_dir="/proc/momentvs-read-only")
+    assert chosen and env["NUMBA_CACHE_DIR"] == chosen and os.access(chosen, os.W_OK)
+    env = {"NUMBA_CACHE_DIR": str(tmp_path)}  # a writable setting is left alone
+    assert configure_numba_cache(env) is None and env["NUMBA_CACHE_DIR"] == str(tmp_path)
+    code = (
+        "import os, numpy as np, momentvs\n"
+        "from momentvs import compute_features, polygon_moments\n"
+        "M = polygon_moments(np.array([[-0.05, -0.04], [0.06, -0.03], [0.04, 0.05]]), order=5)\n"
+        "F = compute_features(M, (0.1, 0.0, 3.0))\n"
+        "print(os.environ['NUMBA_CACHE_DIR'], F['alpha'].L.shape)\n"
+    )
+    bad = dict(os.environ, NUMBA_CACHE_DIR="/proc/momentvs-no-cache")
+    proc = subprocess.run([sys.executable, "-c", code], env=bad, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "/proc/" not in proc.stdout and "(6,)" in proc.stdout

@@ -5,6 +5,10 @@ The core (moments, interaction matrices, features) needs only numpy; heavy parts
 
 __version__ = "0.1.0"
 
+from momentvs.compiled import configure_numba_cache  # noqa: E402
+
+configure_numba_cache()  # before any kernel imports numba
+
 from momentvs.camera import CAMERA_PRESETS, Intrinsics, camera_preset  # noqa: E402
 from momentvs.errors import InputError  # noqa: E402
 from momentvs.features import EQUATIONS, FEATURE_NAMES, compute_features  # noqa: E402
