@@ -51,8 +51,10 @@ def train_function_command(
         import torch
 
         from momentvs.datasets.store import load_dataset
+        from momentvs.learn.function.config import TrainConfig
         from momentvs.learn.function.evaluate import plot_cost_curves
-        from momentvs.learn.function.features import TrainConfig, prepare, save_model, train
+        from momentvs.learn.function.io import save_model
+        from momentvs.learn.function.train import prepare, train
 
         torch.set_num_threads(1)
         cfg = TrainConfig(
@@ -130,7 +132,8 @@ def evaluate_function_command(
 
         from momentvs.datasets.store import load_dataset
         from momentvs.learn.function.evaluate import cost_table
-        from momentvs.learn.function.features import load_model, prepare
+        from momentvs.learn.function.io import load_model
+        from momentvs.learn.function.train import prepare
 
         torch.set_num_threads(1)
         model, meta = load_model(model_dir)

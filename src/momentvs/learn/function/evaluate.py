@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from momentvs.errors import InputError
+from momentvs.learn.function.sweeps import sweep_inputs
 
 __all__ = [
     "constrained_servo",
@@ -56,12 +57,10 @@ def cost_table(model, meta: dict, data) -> dict:
     import torch
 
     from momentvs.features import compute_features
-    from momentvs.learn.function.features import (
-        CostWeights,
-        cost_terms,
-        evaluate_terms,
-        train_config_from_meta,
-    )
+    from momentvs.learn.function.config import CostWeights
+    from momentvs.learn.function.costs import cost_terms
+    from momentvs.learn.function.io import train_config_from_meta
+    from momentvs.learn.function.train import evaluate_terms
 
     cfg = train_config_from_meta(meta)
     dof = int(meta["dof_index"])
@@ -103,7 +102,6 @@ def cost_table(model, meta: dict, data) -> dict:
 def sweep(model, dof: int, z_mm: float = 400.0, step_deg: float = 0.5, target="pin") -> dict:
     """Feature values (and Liu's) along the sweep of Figs. 4.6-4.7; angles in deg."""
     from momentvs.features import compute_features
-    from momentvs.learn.function.features import sweep_inputs
 
     d, mom, plane = sweep_inputs(dof, target, z_mm=z_mm, step_deg=step_deg)
     F, L = model.evaluate(mom, plane)
