@@ -307,7 +307,7 @@ def test_coverage_moments_of_a_binary_mask_equal_mask_moments():
 
 def test_coverage_moments_of_an_antialiased_polygon_beat_its_binary_mask():
     from momentvs.moments import coverage_moments
-    from momentvs.sim.render import coverage
+    from momentvs.sim.coverage import coverage
 
     K = Intrinsics(600.0, 600.0, 80.0, 60.0)
     uv = np.array([[20.3, 15.1], [130.7, 22.4], [118.2, 101.9], [62.5, 70.3], [31.9, 95.6]])

@@ -2,17 +2,16 @@
 
 import numpy as np
 import pytest
-import typer
 from typer.testing import CliRunner
 
 from momentvs.camera import camera_preset
-from momentvs.cli.render import render_command
 from momentvs.errors import InputError
 from momentvs.geometry import pose_from_thesis
 from momentvs.moments import mask_moments, polygon_moments
 from momentvs.setup.lab import TARGET_POSE, desired_pose
 from momentvs.sim import load_target
-from momentvs.sim.render import Renderer, coverage, render_frame
+from momentvs.sim.coverage import coverage
+from momentvs.sim.render import Renderer, render_frame
 from momentvs.sim.truth import camera_from_target, exact_moments, project_outline
 
 K = camera_preset("d415-640x480")
@@ -149,12 +148,7 @@ def test_realistic_is_deterministic_and_differs_from_clean():
 
 
 def test_render_command(tmp_path):
-    app = typer.Typer()
-    app.command("render")(render_command)
-
-    @app.callback()
-    def _root():
-        pass
+    from momentvs.cli import app
 
     runner = CliRunner()
     out = tmp_path / "frame.png"
@@ -186,7 +180,7 @@ def test_fast_pieces_equal_the_reference_pieces():
     """The renderer's unclipped path (_pieces_inside) gives the coverage of the general one."""
     import cv2
 
-    from momentvs.sim.render import _coverage_sums, _pieces, _pieces_inside
+    from momentvs.sim.coverage import _coverage_sums, _pieces, _pieces_inside
 
     rng = np.random.default_rng(3)
     for i in range(60):
@@ -217,7 +211,7 @@ def test_partly_visible_target_uses_the_clipping_path():
     assert np.abs(frame[..., c][inside] - expect[inside]).max() <= 1.0
 
 
-# --- compiled kernels (momentvs.sim.raster) against the numpy reference -------------------------
+# --- compiled kernels (momentvs.sim.raster) against the numpy reference (momentvs.sim.coverage) --
 
 
 def _frame_buffers(h=240, w=320):
@@ -252,10 +246,51 @@ def test_kernel_coverage_equals_the_numpy_reference():
             assert np.abs(raster.coverage(poly, *box) - ref).max() < 1e-9
 
 
+def test_kernel_projection_equals_the_numpy_reference():
+    """raster.project: the silhouette, the near-clipped plate and both boxes of coverage.project."""
+    from momentvs.sim import raster
+    from momentvs.sim.coverage import project
+
+    rng = np.random.default_rng(14)
+    B, J = TARGET_POSE, np.eye(4)
+    for name in ("pin", "bracket"):
+        r = Renderer(name, K)
+        pts, n = r._points_h, r._n_outline
+        uv, puv, boxes = np.empty((n, 2)), np.empty((2 * (len(pts) - n), 2)), np.empty(8, np.int64)
+        for _ in range(40):
+            x, y, rx, ry = rng.uniform(-80, 80, 2).tolist() + rng.uniform(-20, 20, 2).tolist()
+            z = rng.choice([300.0, 120.0, 40.0, -100.0])  # clipped plates; behind the camera
+            C = pose_from_thesis(307.5 + x, y, z, 180 + rx, ry, rng.uniform(-180, 180))
+            ok, k, far = raster.project(
+                pts, n, K.matrix, C, B, J, 1e-3, 640, 480, 3, uv, puv, boxes
+            )
+            ref = project(pts, n, K.matrix, camera_from_target(C, B) @ J, 1e-3, 640, 480, 3)
+            assert ok == (ref is not None)
+            if ok:
+                ruv, rpuv, tbox, pbox, rfar = ref
+                assert k == len(rpuv) and far == rfar
+                assert np.allclose(uv, ruv, rtol=0, atol=1e-8)
+                assert np.allclose(puv[:k], rpuv, rtol=1e-9, atol=1e-8)
+                assert tuple(boxes[:4]) == tbox and (k == 0 or tuple(boxes[4:]) == pbox)
+
+
+def test_rotation_vector_transform_equals_so3_exp():
+    """The renderer's plain-float Rodrigues (geometry's fast path) is so3_exp to rounding."""
+    from momentvs.geometry import rotation_vector_transform, so3_exp
+
+    rng = np.random.default_rng(15)
+    for scale in (0.0, 1e-12, 1e-6, 1e-3, 1.0, 3.0):
+        for _ in range(20):
+            w, t = rng.normal(0, scale, 3), rng.normal(0, 1, 3)
+            T = rotation_vector_transform(*w.tolist(), t.tolist())
+            assert np.allclose(T[:3, :3], so3_exp(w), rtol=0, atol=1e-15)
+            assert np.array_equal(T[:3, 3], t) and np.array_equal(T[3], [0, 0, 0, 1])
+
+
 def test_kernel_draw_is_the_rounded_coverage_blend():
     """draw() writes lut[rint(255 coverage)] where that is > 0 and leaves the rest alone."""
     from momentvs.sim import raster
-    from momentvs.sim.render import _box as box_of
+    from momentvs.sim.coverage import pixel_box as box_of
 
     acc, flags, out, flat = _frame_buffers()
     words, words8 = flat.view(np.uint64), flags.view(np.uint64)
@@ -280,32 +315,6 @@ def test_kernel_draw_is_the_rounded_coverage_blend():
         assert np.array_equal(got[~tie], expect[~tie])
         assert np.abs(got[tie, 0] - expect[tie, 0]).max(initial=0) <= 1
         assert not acc.any() and not flags.any()  # the buffers are left clean
-
-
-def test_kernel_paste_copies_inside_and_blends_the_edge():
-    from momentvs.sim import raster
-    from momentvs.sim.render import _box as box_of
-
-    acc, flags, out, flat = _frame_buffers()
-    words, words8 = flat.view(np.uint64), flags.view(np.uint64)
-    rng = np.random.default_rng(13)
-    src = rng.integers(0, 256, out.shape).astype(np.uint8)
-    sflat = src.reshape(-1)
-    for poly in _test_polygons(rng, 60):
-        box = box_of((*poly.min(axis=0), *poly.max(axis=0)), 320, 240, 1)
-        if box[2] <= box[0] or box[3] <= box[1]:
-            continue
-        before = rng.integers(0, 256, out.shape).astype(np.uint8)
-        out[:] = before
-        raster.paste(poly, *box, acc, flags, words8, sflat, sflat.view(np.uint64), flat, words)
-        x = np.zeros(out.shape[:2])
-        x[box[1] : box[3], box[0] : box[2]] = 255 * coverage(poly, box)
-        k = np.rint(x).astype(int)
-        tie = np.abs(x - np.floor(x) - 0.5) < 1e-9  # the sums' last bit decides the level
-        expect = (before * (255 - k[..., None]) + src.astype(int) * k[..., None] + 127) // 255
-        assert np.array_equal(out[~tie], expect[~tie])
-        assert np.abs(out.astype(int) - expect).max() <= 1
-        assert np.array_equal(out[(k == 255) & ~tie], src[(k == 255) & ~tie])
 
 
 def test_fast_render_equals_the_numpy_path():
@@ -428,7 +437,7 @@ def test_clip_falls_back_to_the_whole_frame_and_incremental_after_a_clip():
 
 def test_plate_spans_kernel_equals_numpy_and_does_not_depend_on_the_box():
     from momentvs.sim import raster
-    from momentvs.sim.render import _convex_spans
+    from momentvs.sim.coverage import convex_spans as reference_spans
 
     rng = np.random.default_rng(7)
     for _ in range(60):
@@ -438,7 +447,7 @@ def test_plate_spans_kernel_equals_numpy_and_does_not_depend_on_the_box():
         poly = np.column_stack([c[0] + rad * np.cos(ang), c[1] + rad * np.sin(ang)])
         full = np.empty((240, 2), np.int64)
         raster.convex_spans(poly, n, 0, 0, 320, 240, full)
-        assert np.array_equal(full, _convex_spans(poly, (0, 0, 320, 240)))
+        assert np.array_equal(full, reference_spans(poly, (0, 0, 320, 240)))
         u0, v0 = int(rng.integers(0, 200)), int(rng.integers(0, 150))
         u1, v1 = u0 + int(rng.integers(1, 120)), v0 + int(rng.integers(1, 90))
         sub = np.empty((v1 - v0, 2), np.int64)

@@ -248,7 +248,7 @@ def test_mask_moments_from_runs_equal_the_pixel_sums(pixel):
 @pytest.mark.parametrize("pixel", ["area", "point"])
 def test_block_moments_kernel_equals_mask_moments(pixel):
     """The pipeline's compiled step 6 against mask_moments, on widths with and without words."""
-    from momentvs.sim.raster import block_moments
+    from momentvs.vision.kernels import block_moments
 
     rng = np.random.default_rng(4)
     intr = Intrinsics(612.4, 610.6, 320.3, 237.8)

@@ -1,10 +1,12 @@
-"""Compiled (numba) kernels of the renderer: exact-coverage polygon rasterization and shading.
+"""Compiled (numba) kernels of the renderer: projection, exact-coverage rasterization, fills.
 
 This module imports numba: :mod:`momentvs.sim.render` imports it on the first frame only, so
 that importing :mod:`momentvs` (or the renderer) stays cheap. The kernels are compiled on their
-first call and cached on disk (``cache=True``).
+first call and cached on disk (``cache=True``). Their numpy reference, tested equal to them, is
+:mod:`momentvs.sim.coverage` (``coverage``, ``draw`` ~ ``coverage8``, ``convex_spans``,
+``project``).
 
-The coverage scheme is the one of :func:`momentvs.sim.render.coverage` (the numpy reference):
+The coverage scheme is the one of :func:`momentvs.sim.coverage.coverage`:
 every polygon edge is cut at the pixel grid lines of the box; a piece inside cell (c, r) with
 signed height ``dy`` and mean offset ``fx`` in the cell adds ``dy (1 - fx)`` to the cell and
 ``dy fx`` to the next one of its row; the running sum along the row is the signed area of the
@@ -20,10 +22,29 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["coverage", "draw"]
+__all__ = [
+    "box_inside",
+    "convex_spans",
+    "copy_spans",
+    "coverage",
+    "draw",
+    "fill_rect",
+    "fill_spans",
+    "project",
+]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 _jit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+
+
+@_jit_inline
+def _crossings(a0, a1, d, size):
+    """The grid lines k = 0..size strictly between a0 and a1 = a0 + d: (first k, step, count),
+    in the order from a0 to a1 (ascending k for d > 0, descending otherwise)."""
+    k_lo = max(math.floor(min(a0, a1)) + 1.0, 0.0)
+    k_hi = min(math.ceil(max(a0, a1)) - 1.0, float(size))
+    count = int(k_hi - k_lo + 1.0) if k_hi >= k_lo else 0
+    return (k_lo, 1.0, count) if d > 0.0 else (k_hi, -1.0, count)
 
 
 @_jit
@@ -50,30 +71,10 @@ def _accumulate(uv, u0, v0, w, h, acc, flags):
             continue  # a horizontal edge adds nothing
         if (y0 < 0.0 and y1 < 0.0) or (y0 >= h and y1 >= h) or (x0 >= w and x1 >= w):
             continue
-        # crossings of x = k (k = 0..w) and y = k (k = 0..h) strictly inside the edge, in the
-        # order of increasing t: ascending k for a positive step, descending otherwise
-        if dx != 0.0:
-            lo = min(x0, x1)
-            hi = max(x0, x1)
-            kx_lo = max(math.floor(lo) + 1.0, 0.0)
-            kx_hi = min(math.ceil(hi) - 1.0, float(w))
-            nx = int(kx_hi - kx_lo + 1.0) if kx_hi >= kx_lo else 0
-            if dx > 0.0:
-                kx, sx = kx_lo, 1.0
-            else:
-                kx, sx = kx_hi, -1.0
-        else:
-            nx = 0
-            kx, sx = 0.0, 0.0
-        lo = min(y0, y1)
-        hi = max(y0, y1)
-        ky_lo = max(math.floor(lo) + 1.0, 0.0)
-        ky_hi = min(math.ceil(hi) - 1.0, float(h))
-        ny = int(ky_hi - ky_lo + 1.0) if ky_hi >= ky_lo else 0
-        if dy > 0.0:
-            ky, sy = ky_lo, 1.0
-        else:
-            ky, sy = ky_hi, -1.0
+        # crossings of x = k (k = 0..w) and y = k (k = 0..h) strictly inside the edge (none of
+        # x = k for a vertical edge), each in the order of increasing t
+        kx, sx, nx = _crossings(x0, x1, dx, w)
+        ky, sy, ny = _crossings(y0, y1, dy, h)
         ta = 0.0
         ix = 0
         iy = 0
@@ -115,7 +116,7 @@ def _accumulate(uv, u0, v0, w, h, acc, flags):
 
 @_jit
 def coverage(uv, u0, v0, u1, v1):
-    """Exact coverage (v1 - v0, u1 - u0) in [0, 1]: the kernel of the numpy reference."""
+    """Exact coverage (v1 - v0, u1 - u0) in [0, 1]: :func:`momentvs.sim.coverage.coverage`."""
     w = u1 - u0
     h = v1 - v0
     acc = np.zeros((h, w + 1))
@@ -248,56 +249,6 @@ def _copy(flat, words, src, swords, b0, b1):
         b += 1
 
 
-@_jit
-def _blend(flat, src, i, k):
-    """Pixel at byte i: its colour blended towards ``src``'s by k / 255 (rounded)."""
-    for j in range(i, i + 3):
-        flat[j] = (flat[j] * (255 - k) + src[j] * k + 127) // 255
-
-
-@_jit
-def paste(uv, u0, v0, u1, v1, acc, flags, words8, src, swords, flat, words):
-    """Blend the image ``src`` into the frame inside the polygon, by coverage k / 255.
-
-    As :func:`draw` (same arguments but ``src``, ``swords``: an image of the frame's layout,
-    flat and as words): where k = rint(255 coverage) is 255 the pixel is copied from ``src``,
-    where 0 < k < 255 it becomes (out (255 - k) + src k) / 255, rounded.
-    """
-    w = u1 - u0
-    h = v1 - v0
-    width = flat.size // (3 * acc.shape[0])
-    _accumulate(uv, u0, v0, w, h, acc, flags)
-    for r in range(h):
-        s = 0.0
-        k = 0
-        start = 0
-        row0 = ((v0 + r) * width + u0) * 3
-        for q in range(w // 8 + 1):
-            if words8[r, q] == 0:
-                continue
-            for c in range(8 * q, 8 * q + 8):
-                if flags[r, c] == 0:
-                    continue
-                flags[r, c] = 0
-                if k == 255:
-                    _copy(flat, words, src, swords, row0 + 3 * start, row0 + 3 * c)
-                elif k:
-                    for t in range(start, c):
-                        _blend(flat, src, row0 + 3 * t, k)
-                s += acc[r, c]
-                acc[r, c] = 0.0
-                a = abs(s)
-                k = 255 if a >= 1.0 else int(np.rint(a * 255.0))
-                if k and c < w:
-                    _blend(flat, src, row0 + 3 * c, k)
-                start = c + 1
-        if k == 255:
-            _copy(flat, words, src, swords, row0 + 3 * start, row0 + 3 * w)
-        elif k:
-            for t in range(start, w):
-                _blend(flat, src, row0 + 3 * t, k)
-
-
 # ---------------------------------------------------------------------------------------------
 # Projection of the target and its plate
 
@@ -305,7 +256,7 @@ def paste(uv, u0, v0, u1, v1, acc, flags, words8, src, swords, flat, words):
 @_jit
 def _box(x0, y0, x1, y1, width, height, pad, box, at):
     """box[at : at + 4] = the pixels (u0, v0, u1, v1) whose squares meet [x0, x1] x [y0, y1],
-    grown by ``pad``, clipped to the frame (``momentvs.sim.render._box``)."""
+    grown by ``pad``, clipped to the frame (:func:`momentvs.sim.coverage.pixel_box`)."""
     box[at] = max(math.floor(x0 + 0.5) - pad, 0)
     box[at + 1] = max(math.floor(y0 + 0.5) - pad, 0)
     box[at + 2] = min(math.floor(x1 + 0.5) + 1 + pad, width)
@@ -488,283 +439,4 @@ def box_inside(puv, k, box):
             for y in ys:
                 if sign * (ex * (y - puv[i, 1]) - ey * (x - puv[i, 0])) <= 0.0:
                     return False
-    return True
-
-
-# ---------------------------------------------------------------------------------------------
-# Moments of a binary block (the image pipeline's step 6)
-
-
-@_jit
-def _powers(x, n, out):
-    """out[i] = x^i, i = 0..n-1."""
-    p = 1.0
-    for i in range(n):
-        out[i] = p
-        p *= x
-
-
-@_jit
-def _shift(m, t, n, along_x, out):
-    """Moments moved by t along one axis (binomial theorem): out = T(t) m or m T(t)^T."""
-    tp = np.empty(n)
-    _powers(t, n, tp)
-    for p in range(n):
-        for q in range(n):
-            acc = 0.0
-            for k in range(p + 1):
-                c = 1.0  # C(p, k)
-                for i in range(k):
-                    c = c * (p - i) / (i + 1)
-                acc += c * tp[p - k] * (m[k, q] if along_x else m[q, k])
-            if along_x:
-                out[p, q] = acc
-            else:
-                out[q, p] = acc
-
-
-@_jit_inline
-def _column_table(width, xs, hx, point, n, inv, F):
-    """F[c, i]: the x-moments of order i of columns 0 .. c - 1 (c = 0 .. width), so a run of
-    columns a .. b - 1 adds F[b] - F[a]. Area pixels: the antiderivative x^(i+1) / (i+1) at
-    the left edge of column c (exact); point pixels: prefix sums of hx x_c^i at the centres.
-    ``xs``: left edge of column 0, ``hx``: the column width (normalized coordinates)."""
-    if point:
-        for i in range(n):
-            F[0, i] = 0.0
-        for c in range(width):
-            x = xs + (c + 0.5) * hx
-            p = hx
-            for i in range(n):
-                F[c + 1, i] = F[c, i] + p
-                p *= x
-    else:
-        for c in range(width + 1):
-            x = xs + c * hx
-            p = x
-            for i in range(n):
-                F[c, i] = p * inv[i]
-                p *= x
-
-
-@_jit_inline
-def _finish(local, ox, oy, n, out):
-    """out[0], out[1]: raw moments about the principal point and central moments of the sums
-    ``local`` taken about (ox, oy), zero where i + j > n - 1 (``local[0, 0]`` > 0)."""
-    m = out[0]
-    mu = out[1]
-    dx = local[1, 0] / local[0, 0]
-    dy = local[0, 1] / local[0, 0]
-    tmp = np.empty((n, n))
-    _shift(local, ox, n, True, tmp)
-    _shift(tmp, oy, n, False, m)
-    _shift(local, -dx, n, True, tmp)
-    _shift(tmp, -dy, n, False, mu)
-    for i in range(n):
-        for j in range(n):
-            if i + j > n - 1:
-                m[i, j] = 0.0
-                mu[i, j] = 0.0
-    mu[1, 0] = 0.0
-    mu[0, 1] = 0.0
-
-
-@_jit
-def block_moments(rows, words, width, u0, v0, oxp, oyp, fx, fy, cx, cy, point, out):
-    """Moments of the nonzero pixels of a 0/255 block, in normalized image coordinates.
-
-    Parameters
-    ----------
-    rows : (h, W8) uint8, words : (h, W8 / 8) uint64
-        The block (C-contiguous, W8 a multiple of 8) and the same memory as words; only columns
-        ``0 .. width - 1`` are read. (Without such a layout pass ``words`` of shape (h, 0).)
-    u0, v0 : int
-        Frame pixel of the block's first column and row.
-    oxp, oyp : float
-        The local origin (pixels) about which the sums are formed (near the object's centre).
-    fx, fy, cx, cy : float
-        Intrinsics: x = (u - cx) / fx, y = (v - cy) / fy.
-    point : bool
-        Pixel model: False for ``"area"`` (each pixel is its square, integrated exactly: a run
-        of pixels from edge a to edge b adds (b^(i+1) - a^(i+1)) / (i + 1)), True for
-        ``"point"`` (each pixel its centre, weighted by the pixel size).
-
-    out : (2, order + 1, order + 1) float64
-        Output: the raw moments about the principal point and the central moments, zero where
-        i + j > order (eqs. 2.15-2.16 as :func:`momentvs.moments.mask_moments` computes them);
-        all zero for an empty block.
-
-    Each row is read as runs of nonzero pixels, eight pixels at a time where ``words`` is given.
-    """
-    n = out.shape[1]
-    h = rows.shape[0]
-    nw = words.shape[1] if words.shape[0] == h else 0
-    full = min(nw, width // 8)
-    ones = np.uint64(0xFFFFFFFFFFFFFFFF)
-    local = np.zeros((n, n))
-    r = np.empty(n)
-    pa = np.empty(n + 1)
-    pb = np.empty(n + 1)
-    hx = 1.0 / fx
-    hy = 1.0 / fy
-    ox = (oxp - cx) / fx
-    oy = (oyp - cy) / fy
-    xs = (u0 - 0.5 - cx) / fx - ox  # left edge of column 0, local normalized coordinates
-    inv = np.empty(n + 1)
-    for i in range(n + 1):
-        inv[i] = 1.0 / (i + 1)
-    F = np.empty((width + 1, n))
-    _column_table(width, xs, hx, point, n, inv, F)
-    edges = np.empty(width + 1, np.int64)  # where runs start and end, alternately
-    for v in range(h):
-        brow = rows[v]
-        ne = 0
-        inside = False
-        for k in range(full):  # eight pixels at a time: only words with an edge are read bytewise
-            x = words[v, k]
-            if (x == 0 and not inside) or (x == ones and inside):
-                continue
-            for c in range(8 * k, 8 * k + 8):
-                if (brow[c] != 0) != inside:
-                    edges[ne] = c
-                    ne += 1
-                    inside = not inside
-        for c in range(8 * full, width):
-            if (brow[c] != 0) != inside:
-                edges[ne] = c
-                ne += 1
-                inside = not inside
-        if inside:
-            edges[ne] = width
-            ne += 1
-        found = ne > 0
-        for i in range(n):
-            r[i] = 0.0
-        for e in range(0, ne, 2):
-            a = edges[e]
-            b = edges[e + 1]
-            for i in range(n):
-                r[i] += F[b, i] - F[a, i]
-        if found:
-            ya = (v0 + v - 0.5 - cy) / fy - oy
-            if point:
-                _powers(ya + 0.5 * hy, n, pa)
-                for j in range(n):
-                    pa[j] *= hy
-            else:
-                _powers(ya, n + 1, pa)
-                _powers(ya + hy, n + 1, pb)
-                for j in range(n):
-                    pa[j] = (pb[j + 1] - pa[j + 1]) * inv[j]
-            for i in range(n):
-                for j in range(n - i):
-                    local[i, j] += r[i] * pa[j]
-    out[:] = 0.0
-    if local[0, 0] > 0.0:
-        _finish(local, ox, oy, n, out)
-
-
-@_jit
-def coverage_block_moments(
-    colour, inner, outer, ring, u0, v0, oxp, oyp, fx, fy, cx, cy, point, out
-):
-    """Moments of the coverage image of a block (the pipeline's ``moments="coverage"``).
-
-    ``colour`` (h, w, 3) uint8 and the masks ``inner`` (certainly target), ``outer`` (target or
-    its edge band) and ``ring`` (certainly plate), (h, w) uint8, all of one block whose first
-    pixel is frame pixel (u0, v0). The target colour t and the plate colour p are the mean
-    colours over ``inner`` and ``ring``; a band pixel of colour c counts its share
-    ``clip((c - p).(t - p) / |t - p|^2, 0, 1)``, an inner pixel 1, any other 0. ``out`` and the
-    other arguments as in :func:`block_moments`. Returns False (``out`` untouched) when either
-    mask is empty or t and p are less than 10 levels apart.
-    """
-    h, w = inner.shape
-    st = np.zeros(3)
-    sp = np.zeros(3)
-    nt = 0
-    np_ = 0
-    for v in range(h):
-        for c in range(w):
-            if inner[v, c] != 0:
-                nt += 1
-                for k in range(3):
-                    st[k] += colour[v, c, k]
-            elif ring[v, c] != 0:
-                np_ += 1
-                for k in range(3):
-                    sp[k] += colour[v, c, k]
-    if nt == 0 or np_ == 0:
-        return False
-    d = np.empty(3)
-    dd = 0.0
-    pd = 0.0
-    for k in range(3):
-        t = st[k] / nt
-        p = sp[k] / np_
-        d[k] = t - p
-        dd += d[k] * d[k]
-        pd += p * d[k]
-    if dd < 100.0:
-        return False
-    for k in range(3):
-        d[k] /= dd
-    off = pd / dd
-    n = out.shape[1]
-    hx = 1.0 / fx
-    hy = 1.0 / fy
-    ox = (oxp - cx) / fx
-    oy = (oyp - cy) / fy
-    xs = (u0 - 0.5 - cx) / fx - ox  # left edge of column 0, local normalized coordinates
-    inv = np.empty(n + 1)
-    for i in range(n + 1):
-        inv[i] = 1.0 / (i + 1)
-    F = np.empty((w + 1, n))  # a run of columns a .. b - 1 adds F[b] - F[a]
-    _column_table(w, xs, hx, point, n, inv, F)
-    # the row sums below are written out as in block_moments: a helper call per row cost that
-    # kernel 25 % (measured)
-    local = np.zeros((n, n))
-    r = np.empty(n)
-    pa = np.empty(n + 1)
-    pb = np.empty(n + 1)
-    for v in range(h):
-        for i in range(n):
-            r[i] = 0.0
-        found = False
-        c = 0
-        while c < w:
-            if inner[v, c] != 0:
-                a = c
-                while c < w and inner[v, c] != 0:
-                    c += 1
-                for i in range(n):
-                    r[i] += F[c, i] - F[a, i]
-                found = True
-                continue
-            if outer[v, c] != 0:
-                s = colour[v, c, 0] * d[0] + colour[v, c, 1] * d[1] + colour[v, c, 2] * d[2] - off
-                if s > 0.0:
-                    if s > 1.0:
-                        s = 1.0
-                    found = True
-                    for i in range(n):
-                        r[i] += s * (F[c + 1, i] - F[c, i])
-            c += 1
-        if found:
-            ya = (v0 + v - 0.5 - cy) / fy - oy
-            if point:
-                _powers(ya + 0.5 * hy, n, pa)
-                for j in range(n):
-                    pa[j] *= hy
-            else:
-                _powers(ya, n + 1, pa)
-                _powers(ya + hy, n + 1, pb)
-                for j in range(n):
-                    pa[j] = (pb[j + 1] - pa[j + 1]) * inv[j]
-            for i in range(n):
-                for j in range(n - i):
-                    local[i, j] += r[i] * pa[j]
-    if local[0, 0] <= 0.0:  # every band pixel read as plate and no interior: nothing
-        return False
-    out[:] = 0.0
-    _finish(local, ox, oy, n, out)
     return True

@@ -1,4 +1,4 @@
-"""RGB frames of a planar target seen by a pinhole camera, and their exact moments (thesis 3.2).
+"""RGB frames of a planar target on its plate on a table, seen by a pinhole camera (thesis 3.2).
 
 The thesis renders the lab scene with RoboDK (Fig. 3.3) and processes the frames with the
 pipeline of Section 3.1.5. This module replaces RoboDK with a small, exact renderer of the one
@@ -7,16 +7,16 @@ thing that matters: a planar silhouette on a plate lying on a table.
 * A plane maps to a plane under perspective, so the outline vertices are projected exactly
   (``x = X/Z, y = Y/Z``, eq. 2.8) and the image of the silhouette is the polygon through them.
 * The silhouette is rasterized with *exact* area coverage: each pixel's value is the fraction
-  of its square inside the projected polygon (signed-area accumulation along rows), and the
-  colour is the linear blend of plate and silhouette colours. Thresholding at half coverage (the
-  midpoint RGB range of :func:`~momentvs.sim.targets.segmentation_range`) then gives the mask
-  whose moments converge to those of the polygon.
+  of its square inside the projected polygon, and the colour is the linear blend of plate and
+  silhouette colours. Thresholding at half coverage (the midpoint RGB range of
+  :func:`~momentvs.sim.targets.segmentation_range`) then gives the mask whose moments converge
+  to those of the polygon. The compiled kernels are :mod:`momentvs.sim.raster`; their numpy
+  reference, the path without numba, is :mod:`momentvs.sim.coverage`.
 * Only the plate's bounding box is redrawn; the table background is cached, and the realistic
   profile's noise comes from precomputed tiles.
-* :func:`momentvs.sim.truth.exact_moments` gives the ground truth, no pixels: Green's theorem
-  on the projected outline and the plane (A, B, C) of eq. 2.29.
 
-Frames are RGB ``uint8`` arrays of shape ``(H, W, 3)``. Pixel ``(u, v)`` covers the square
+The ground truth (no pixels) is :func:`momentvs.sim.truth.exact_moments`. Frames are RGB
+``uint8`` arrays of shape ``(H, W, 3)``; pixel ``(u, v)`` covers the square
 ``[u - 1/2, u + 1/2] x [v - 1/2, v + 1/2]`` (pixel centres on integers, as OpenCV).
 """
 
@@ -31,8 +31,16 @@ import numpy as np
 from momentvs.camera import Intrinsics, camera_preset
 from momentvs.compiled import lazy_kernel
 from momentvs.errors import InputError
-from momentvs.geometry import pose_from_thesis
+from momentvs.geometry import pose_from_thesis, rotation_vector_transform
 from momentvs.setup.lab import TARGET_POSE
+from momentvs.sim.coverage import (
+    clip_square,
+    convex_spans,
+    coverage8,
+    extent,
+    is_convex,
+    project,
+)
 from momentvs.sim.truth import camera_from_target, check_transform, resolve_target
 
 __all__ = [
@@ -40,7 +48,6 @@ __all__ = [
     "PROFILES",
     "Profile",
     "Renderer",
-    "coverage",
     "render_frame",
     "with_profile",
 ]
@@ -64,156 +71,6 @@ def _resolve_intrinsics(intrinsics) -> Intrinsics:
     raise InputError("intrinsics must be an Intrinsics instance or a preset name")
 
 
-# ---------------------------------------------------------------------------------------------
-# Exact-coverage rasterization
-
-
-def coverage(uv, box: tuple[int, int, int, int]) -> np.ndarray:
-    """Exact area coverage of the pixels of ``box`` by the polygon ``uv`` (pixel coordinates).
-
-    Parameters
-    ----------
-    uv : array (V, 2)
-        Simple polygon, pixel coordinates (pixel centres on integers), either orientation.
-    box : (u0, v0, u1, v1)
-        Pixel columns u0..u1-1 and rows v0..v1-1 to rasterize.
-
-    Returns
-    -------
-    ndarray (v1 - v0, u1 - u0), float64 in [0, 1]
-        The fraction of each pixel's unit square inside the polygon. Every edge is cut at the
-        pixel grid lines; each piece inside a cell adds its height times the covered fraction of
-        the cell to an accumulation buffer whose running sum along the row is the coverage (the
-        signed-area scheme of font rasterizers, vectorized over edge pieces).
-    """
-    u0, v0, u1, v1 = box
-    if u1 <= u0 or v1 <= v0:
-        return np.zeros((max(v1 - v0, 0), max(u1 - u0, 0)))
-    cov = np.abs(_coverage_sums(uv, box))
-    return np.minimum(cov, 1.0, out=cov)
-
-
-def _pieces(uv, box):
-    """Cut the polygon's edges at the pixel grid lines inside ``box``.
-
-    Returns, for every piece inside a cell of the box's rows, its row, column (clamped to 0 for
-    pieces left of the box), signed height ``dy`` and mean x offset ``fx`` within its cell.
-    """
-    u0, v0, u1, v1 = box
-    w, h = u1 - u0, v1 - v0
-    p = np.asarray(uv, dtype=float) + (0.5 - u0, 0.5 - v0)  # cell (c, r) covers [c, c+1)
-    n = len(p)
-    q = np.concatenate([p[1:], p[:1]])
-    d = q - p
-    # crossings of the grid lines x = k (k = 0..w) and y = k (k = 0..h) strictly inside edges
-    pt, dt = p.T.ravel(), d.T.ravel()  # index axis * n + edge
-    lo = np.minimum(p, q).T.ravel()
-    hi = np.maximum(p, q).T.ravel()
-    size = np.repeat([w, h], n)
-    k_lo = np.maximum(np.floor(lo) + 1.0, 0.0)
-    k_hi = np.minimum(np.ceil(hi) - 1.0, size)
-    counts = np.maximum(k_hi - k_lo + 1.0, 0.0).astype(np.int64)
-    ends = np.cumsum(counts)
-    total = int(ends[-1])
-    which = np.repeat(np.arange(2 * n), counts)
-    k = k_lo[which] + (np.arange(total) - (ends - counts)[which])
-    t_cross = (k - pt[which]) / dt[which]
-    edge = np.arange(n) * 2.0
-    key = np.sort(np.concatenate([edge, edge + 1.0, (which % n) * 2.0 + t_cross]))
-    e = (key * 0.5).astype(np.int64)  # per edge, its split parameters in increasing order
-    t = key - 2.0 * e
-    i = np.flatnonzero(e[1:] == e[:-1])
-    ta, tb = t[i], t[i + 1]
-    g = np.concatenate([p, d], axis=1)[e[i]]
-    tm = 0.5 * (ta + tb)
-    mx = g[:, 0] + tm * g[:, 2]
-    my = g[:, 1] + tm * g[:, 3]
-    dy = (tb - ta) * g[:, 3]
-    row = (my + 1.0).astype(np.int64) - 1  # floor for my > -1; below that, negative anyway
-    col = (mx + 1.0).astype(np.int64) - 1
-    keep = (row >= 0) & (row < h) & (col < w)
-    row, col, dy, mx = row[keep], col[keep], dy[keep], mx[keep]
-    left = col < 0  # pieces left of the box cover whole rows of it
-    fx = np.where(left, 0.0, mx - col)
-    col = np.maximum(col, 0)
-    return row, col, dy, fx
-
-
-def _pieces_inside(uv, box):
-    """:func:`_pieces` for a polygon inside the pixels of ``box`` (nothing to clip).
-
-    The same pieces, found with fewer numpy steps: every edge is split where it crosses the
-    grid lines, all split points (vertices and crossings) are ordered along the outline by
-    ``edge + t``, and consecutive ones bound a piece inside one cell.
-    """
-    u0, v0 = box[0], box[1]
-    p = uv.T - np.array([[u0 - 0.5], [v0 - 0.5]])  # (2, n): cell (c, r) covers [c, c+1)
-    n = p.shape[1]
-    q = np.concatenate([p[:, 1:], p[:, :1]], axis=1)
-    d = q - p
-    fp, fq = np.floor(p), np.floor(q)
-    counts = np.abs(fq - fp).astype(np.int64).ravel()  # grid lines crossed, per axis and edge
-    ends = np.cumsum(counts)
-    edge = np.arange(n, dtype=float)
-    groups = np.empty((2, n, 6))  # per axis and edge: what its crossings need
-    groups[..., 0] = np.minimum(fp, fq) + 1.0 - (ends - counts).reshape(2, n)
-    groups[..., 1], groups[..., 2] = p, d
-    groups[..., 3], groups[..., 4] = p[::-1], d[::-1]
-    groups[..., 5] = edge
-    g = np.repeat(groups.reshape(2 * n, 6), counts, axis=0)
-    k = g[:, 0] + np.arange(len(g))  # the grid line crossed (x = k first, then y = k)
-    t = (k - g[:, 1]) / g[:, 2]
-    other = g[:, 3] + t * g[:, 4]
-    nx = int(ends[n - 1])
-    # the closed path of split points: vertices, crossings, vertex 0 again, ordered by edge + t
-    # (equal keys mean the same point; a stable sort is fastest on these sorted runs)
-    order = np.argsort(np.concatenate([edge, g[:, 5] + t, (float(n),)]), kind="stable")
-    x0, y0 = p[:, :1]
-    xy = np.concatenate([p[0], k[:nx], other[nx:], x0, p[1], other[:nx], k[nx:], y0])
-    pts = xy.reshape(2, -1).take(order, axis=1)
-    mid = (pts[:, 1:] + pts[:, :-1]) * 0.5
-    dy = pts[1, 1:] - pts[1, :-1]
-    col, row = mid.astype(np.int64)  # floor: every piece lies inside the box
-    return row, col, dy, mid[0] - col
-
-
-def _coverage_sums(uv, box, depth=cv2.CV_64F, pieces=_pieces) -> np.ndarray:
-    """Signed coverage of ``box`` as a view (h, w) into a 2-D prefix sum (``cv2.integral``).
-
-    Each piece adds ``dy (1 - fx)`` to its cell and ``dy fx`` to the next cell of its row; the
-    coverage is the running sum along the row. Entering every value once more, negated, in the
-    row below turns that row-wise running sum into a 2-D prefix sum, which OpenCV computes in
-    one vectorized pass.
-    """
-    u0, v0, u1, v1 = box
-    w, h = u1 - u0, v1 - v0
-    row, col, dy, fx = pieces(uv, box)
-    stride = w + 1
-    k = row * stride + col
-    a = dy * (1.0 - fx)
-    b = dy * fx
-    keys = (k + np.array([[0], [1], [stride], [stride + 1]])).ravel()
-    ab = np.concatenate([a, b])
-    vals = np.concatenate([ab, -ab])
-    acc = np.bincount(keys, weights=vals, minlength=(h + 1) * stride)
-    acc = acc.astype(np.float64 if depth == cv2.CV_64F else np.float32, copy=False)
-    prefix = cv2.integral(acc.reshape(h + 1, stride), sdepth=depth)
-    return prefix[1 : h + 1, 1 : w + 1]
-
-
-def _coverage8(uv, box, bounds) -> np.ndarray:
-    """Coverage of ``box`` as uint8 0..255 (rounded, saturated; float32 sums suffice).
-
-    ``bounds`` (x0, y0, x1, y1) of ``uv`` tell whether the polygon lies inside the pixels of
-    the box, so that no piece needs clipping (:func:`_pieces_inside`).
-    """
-    x0, y0, x1, y1 = bounds
-    u0, v0, u1, v1 = box
-    inside = x0 >= u0 - 0.5 and y0 >= v0 - 0.5 and x1 < u1 - 0.5 and y1 < v1 - 0.5
-    pieces = _pieces_inside if inside else _pieces
-    return cv2.convertScaleAbs(_coverage_sums(uv, box, cv2.CV_32F, pieces), alpha=255.0)
-
-
 _KERNELS: list = []
 
 
@@ -225,52 +82,7 @@ def _kernels():
     return lazy_kernel(_KERNELS, "momentvs.sim.raster")
 
 
-def _clip_near(pts: np.ndarray) -> np.ndarray:
-    """Clip a convex-or-not polygon (P, 3) in the camera frame to Z >= near (Sutherland-Hodgman)."""
-    out = []
-    n = len(pts)
-    for i in range(n):
-        a, b = pts[i], pts[(i + 1) % n]
-        ina, inb = a[2] >= _NEAR, b[2] >= _NEAR
-        if ina:
-            out.append(a)
-        if ina != inb:
-            s = (_NEAR - a[2]) / (b[2] - a[2])
-            out.append(a + s * (b - a))
-    return np.array(out) if out else np.zeros((0, 3))
-
-
-def _bounds(uv: np.ndarray) -> tuple[float, float, float, float]:
-    """(x0, y0, x1, y1): the extent of the points ``uv`` (V, 2), as plain floats."""
-    (x0, y0), (x1, y1) = uv.min(axis=0).tolist(), uv.max(axis=0).tolist()
-    return x0, y0, x1, y1
-
-
 _DETAIL_PX = 16  # realistic frames: fresh noise this far around the silhouette's box
-
-
-def _is_convex(poly: np.ndarray) -> bool:
-    """Whether the polygon (V, 2) is convex (all turns the same way)."""
-    d = np.roll(poly, -1, axis=0) - poly
-    cross = d[:, 0] * np.roll(d[:, 1], -1) - d[:, 1] * np.roll(d[:, 0], -1)
-    return bool(np.all(cross > 0) or np.all(cross < 0))
-
-
-def _int_boxes(boxes: np.ndarray) -> tuple[tuple[int, ...], tuple[int, ...]]:
-    """The two boxes (u0, v0, u1, v1) of :func:`momentvs.sim.raster.project`, as Python ints."""
-    b = boxes.tolist()
-    return tuple(b[:4]), tuple(b[4:])
-
-
-def _box(bounds, width: int, height: int, pad: int) -> tuple[int, int, int, int]:
-    """Pixels (u0, v0, u1, v1) whose squares meet the ``bounds``, grown by ``pad``, clipped."""
-    x0, y0, x1, y1 = bounds
-    return (
-        max(math.floor(x0 + 0.5) - pad, 0),
-        max(math.floor(y0 + 0.5) - pad, 0),
-        min(math.floor(x1 + 0.5) + 1 + pad, width),
-        min(math.floor(y1 + 0.5) + 1 + pad, height),
-    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -416,7 +228,7 @@ class Renderer:
         self._plates = None  # realistic: the shaded, noisy plate over the frame (built lazily)
         self._dirty = None  # (buffer, background variant, box) the last frame drew into
         self.last_box = None  # the last frame's silhouette box: a hint for the pipeline's ROI
-        self._plate_convex = _is_convex(self.target.plate)
+        self._plate_convex = is_convex(self.target.plate)
         # silhouette then plate vertices, homogeneous in the target frame: (X, Y, 0, 1)
         both = np.concatenate([self.target.outline, self.target.plate])
         self._points_h = np.column_stack([both, np.zeros(len(both)), np.ones(len(both))])
@@ -488,7 +300,7 @@ class Renderer:
             return _EYE4
         rx, ry, rz = self.rng.normal(0, pr.jitter_rad, 3).tolist()
         tvec = self.rng.normal(0, pr.jitter_m, 3).tolist()
-        return _rodrigues(rx, ry, rz, tvec)
+        return rotation_vector_transform(rx, ry, rz, tvec)
 
     def render(
         self,
@@ -554,26 +366,15 @@ class Renderer:
                 self._uv, self._puv, self._boxes,
             )  # fmt: skip
             uv, puv = self._uv, self._puv[:k]
-            if ok:
-                tbox, pbox = _int_boxes(self._boxes)
+            if ok:  # the boxes as Python ints
+                b = self._boxes.tolist()
+                tbox, pbox = tuple(b[:4]), tuple(b[4:])
         else:
             T = (B if C is _EYE4 else camera_from_target(C, B)) @ J
-            uvw = self._points_h @ (self._K @ T[:3]).T
-            ok = uvw[:n, 2].min() > _NEAR
+            view = project(self._points_h, n, self._K, T, _NEAR, w, h, blur_pad)
+            ok = view is not None
             if ok:
-                uv = uvw[:n, :2] / uvw[:n, 2:]
-                plate3 = uvw[n:]
-                if plate3[:, 2].min() < _NEAR:
-                    plate3 = _clip_near(plate3)  # clipping commutes with the linear map K
-                puv = plate3[:, :2] / plate3[:, 2:]
-                tbox = _box(_bounds(uv), w, h, 1)
-                if len(puv):
-                    pb = _bounds(puv)
-                    lims = (w, h, w, h)
-                    clipped = [min(max(b, -1.0), lim) for b, lim in zip(pb, lims, strict=True)]
-                    pbox = _box(clipped, w, h, 1 + blur_pad)
-                    guard = 4.0 * max(w, h)
-                    far = min(pb) < -guard or max(pb) > guard
+                uv, puv, tbox, pbox, far = view
         if not ok:
             raise InputError(
                 "the target is behind the camera (or crosses its plane): cannot render"
@@ -589,8 +390,7 @@ class Renderer:
         clippable = fast and drawn and not far and self._plate_convex and _nonempty(tbox)
         if clip_margin is not None and clippable:
             g = max(int(clip_margin), blur_pad)
-            clip = (max(tbox[0] - g, 0), max(tbox[1] - g, 0), min(tbox[2] + g, w),
-                    min(tbox[3] + g, h))  # fmt: skip
+            clip = _grown(tbox, g, w, h)
             self._dirty = None  # out no longer holds a whole frame
             self.last_clip = clip
             if kern.box_inside(puv, len(puv), np.array(clip)):
@@ -612,10 +412,7 @@ class Renderer:
         if not drawn:
             return out
         if fast and self._realistic and self._plate_convex and tbox[2] > tbox[0]:
-            g = blur_pad + _DETAIL_PX
-            detail = (
-                max(tbox[0] - g, 0), max(tbox[1] - g, 0), min(tbox[2] + g, w), min(tbox[3] + g, h)
-            )  # fmt: skip
+            detail = _grown(tbox, blur_pad + _DETAIL_PX, w, h)
             if kern.box_inside(puv, len(puv), np.array(detail)):
                 self._render_detail(out, kern, uv, puv, pbox, tbox, detail, blur_pad, colour,
                                     plate_colour)  # fmt: skip
@@ -626,7 +423,7 @@ class Renderer:
         # other plates: OpenCV's polygon fill (anti-aliased when realistic)
         elif far:
             guard = 4.0 * max(w, h)
-            puv_fill = _clip_box(puv, -guard, guard)
+            puv_fill = clip_square(puv, -guard, guard)
             fill_pts = np.rint(puv_fill * 4).astype(np.int32) if len(puv_fill) >= 3 else None
         else:
             fill_pts = np.rint(puv * 4).astype(np.int32)
@@ -639,7 +436,7 @@ class Renderer:
             if fast:
                 kern.draw(uv, *tbox, *self._raster_buffers(), lut[:, 0], *self._views(out))
             else:
-                cov8 = _coverage8(uv, tbox, _bounds(uv))
+                cov8 = coverage8(uv, tbox, extent(uv))
                 region = out[tbox[1] : tbox[3], tbox[0] : tbox[2]]
                 cv2.copyTo(cv2.applyColorMap(cov8, lut), cov8, region)
         if self._realistic:
@@ -686,12 +483,8 @@ class Renderer:
         kern.fill_rect(*region, *plate_colour, *self._views(out), self.shape[1])
         lut = self._lut(plate_colour, colour)[:, 0]
         kern.draw(uv, *tbox, *self._raster_buffers(), lut, *self._views(out))
-        pr = self.profile
-        if pr.blur_sigma:
-            a0, b0 = max(tbox[0] - pad, 0), max(tbox[1] - pad, 0)
-            a1, b1 = min(tbox[2] + pad, out.shape[1]), min(tbox[3] + pad, out.shape[0])
-            near = out[b0:b1, a0:a1]
-            cv2.GaussianBlur(near, (0, 0), pr.blur_sigma, dst=near)
+        if self.profile.blur_sigma:
+            self._blur(out, tbox, pad)
         if self._realistic:
             self._shade(out, region)
 
@@ -712,7 +505,7 @@ class Renderer:
         where ``kern`` is None)."""
         u0, v0, u1, v1 = box
         if kern is None:
-            return _convex_spans(puv, box)
+            return convex_spans(puv, box)
         if self._span_buf is None:
             self._span_buf = np.empty((self.shape[0], 2), np.int64)
         spans = self._span_buf[: max(v1 - v0, 0)]
@@ -740,14 +533,15 @@ class Renderer:
         ``detail`` grown by ``pad`` (the plate around it is uniform there; the plate's own edge
         is anti-aliased by its fill).
         """
-        pr = self.profile
-        if pr.blur_sigma and detail[2] > detail[0] and detail[3] > detail[1]:
-            h, w = self.shape[:2]
-            a0, b0 = max(detail[0] - pad, 0), max(detail[1] - pad, 0)
-            a1, b1 = min(detail[2] + pad, w), min(detail[3] + pad, h)
-            region = out[b0:b1, a0:a1]
-            cv2.GaussianBlur(region, (0, 0), pr.blur_sigma, dst=region)
+        if self.profile.blur_sigma and _nonempty(detail):
+            self._blur(out, detail, pad)
         self._shade(out, box)
+
+    def _blur(self, out: np.ndarray, box, pad: int) -> None:
+        """The profile's Gaussian blur on ``box`` grown by ``pad`` (clipped to the frame)."""
+        a0, b0, a1, b1 = _grown(box, pad, out.shape[1], out.shape[0])
+        region = out[b0:b1, a0:a1]
+        cv2.GaussianBlur(region, (0, 0), self.profile.blur_sigma, dst=region)
 
     def render_pose_mm_deg(self, x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg, **kw) -> np.ndarray:
         """Render with the camera at a thesis-style pose (mm, degrees) in the base frame."""
@@ -756,42 +550,13 @@ class Renderer:
         )
 
 
-def _rodrigues(rx: float, ry: float, rz: float, t) -> np.ndarray:
-    """The rigid transform of rotation vector (rx, ry, rz) and translation ``t`` (Rodrigues:
-    ``R = cos(a) I + (1 - cos(a)) k k^T + sin(a) [k]_x``), in plain floats."""
-    a = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if a < 1e-300:
-        return np.array([[1.0, 0, 0, t[0]], [0, 1.0, 0, t[1]], [0, 0, 1.0, t[2]], [0, 0, 0, 1.0]])
-    x, y, z = rx / a, ry / a, rz / a
-    c, s = math.cos(a), math.sin(a)
-    d = 1.0 - c
-    return np.array([
-        [c + d * x * x, d * x * y - s * z, d * x * z + s * y, t[0]],
-        [d * x * y + s * z, c + d * y * y, d * y * z - s * x, t[1]],
-        [d * x * z - s * y, d * y * z + s * x, c + d * z * z, t[2]],
-        [0.0, 0.0, 0.0, 1.0],
-    ])  # fmt: skip
-
-
-def _convex_spans(puv: np.ndarray, box) -> np.ndarray:
-    """numpy :func:`momentvs.sim.raster.convex_spans`: per row of ``box``, the columns
-    [a, b) whose pixel centres lie in the convex polygon ``puv``."""
-    u0, v0, u1, v1 = box
-    y = np.arange(v0, v1, dtype=float)[:, None]
-    a, b = puv, np.roll(puv, -1, axis=0)
-    cross = ((a[:, 1] <= y) & (y < b[:, 1])) | ((b[:, 1] <= y) & (y < a[:, 1]))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
-    lo = np.where(cross, x, np.inf).min(axis=1)
-    hi = np.where(cross, x, -np.inf).max(axis=1)
-    some = hi >= lo
-    s0 = np.where(some, np.clip(np.ceil(np.where(some, lo, 0)), u0, u1), u0).astype(np.int64)
-    s1 = np.where(some, np.clip(np.floor(np.where(some, hi, 0)) + 1, u0, u1), u0).astype(np.int64)
-    return np.stack([s0, np.maximum(s1, s0)], axis=1)
-
-
 def _nonempty(box) -> bool:
     return box[2] > box[0] and box[3] > box[1]
+
+
+def _grown(box, g: int, width: int, height: int) -> tuple[int, int, int, int]:
+    """The box (u0, v0, u1, v1) grown by ``g`` pixels each way, clipped to the frame."""
+    return max(box[0] - g, 0), max(box[1] - g, 0), min(box[2] + g, width), min(box[3] + g, height)
 
 
 def _jittered(colour, dc) -> tuple[int, int, int]:
@@ -812,27 +577,6 @@ def _union_box(a, b) -> tuple[int, int, int, int]:
         a[2] if a[2] > b[2] else b[2],
         a[3] if a[3] > b[3] else b[3],
     )
-
-
-def _clip_box(poly: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """Clip a 2-D polygon to the square [lo, hi]^2 (Sutherland-Hodgman, four half-planes)."""
-    for axis in (0, 1):
-        for bound, sign in ((lo, 1.0), (hi, -1.0)):
-            res = []
-            n = len(poly)
-            for i in range(n):
-                a, b = poly[i], poly[(i + 1) % n]
-                ina = sign * (a[axis] - bound) >= 0
-                inb = sign * (b[axis] - bound) >= 0
-                if ina:
-                    res.append(a)
-                if ina != inb:
-                    s = (bound - a[axis]) / (b[axis] - a[axis])
-                    res.append(a + s * (b - a))
-            poly = np.array(res) if res else np.zeros((0, 2))
-            if len(poly) == 0:
-                return poly
-    return poly
 
 
 def render_frame(

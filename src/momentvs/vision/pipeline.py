@@ -184,17 +184,17 @@ _KERNEL: list = []
 
 
 def _block_moments():
-    """:func:`momentvs.sim.raster.block_moments`, imported (with numba) on first use; None
+    """:func:`momentvs.vision.kernels.block_moments`, imported (with numba) on first use; None
     without numba."""
-    return lazy_kernel(_KERNEL, "momentvs.sim.raster", "block_moments")
+    return lazy_kernel(_KERNEL, "momentvs.vision.kernels", "block_moments")
 
 
 _COVERAGE: list = []
 
 
 def _coverage_kernel():
-    """:func:`momentvs.sim.raster.coverage_block_moments` (numba, on first use), or None."""
-    return lazy_kernel(_COVERAGE, "momentvs.sim.raster", "coverage_block_moments")
+    """:func:`momentvs.vision.kernels.coverage_block_moments` (numba, on first use), or None."""
+    return lazy_kernel(_COVERAGE, "momentvs.vision.kernels", "coverage_block_moments")
 
 
 def _resolve_intrinsics(intrinsics) -> Intrinsics:
@@ -415,7 +415,7 @@ class ImagePipeline:
         """Moments of the 0/255 block ``binary`` at (ou, ov) in the frame (normalized coordinates).
 
         Those of :func:`~momentvs.moments.mask_moments` (eqs. 2.15-2.16), by the compiled run
-        kernel :func:`momentvs.sim.raster.block_moments` (sums about ``centre``, in pixels),
+        kernel :func:`momentvs.vision.kernels.block_moments` (sums about ``centre``, in pixels),
         or by ``mask_moments`` itself where numba is missing.
         """
         K, cfg = self.intrinsics, self.config
