@@ -3,6 +3,7 @@ import time
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 from typer.testing import CliRunner
 
 from momentvs.cli.robot import robot_app
@@ -235,3 +236,122 @@ def test_cli_unreachable_and_bad_input():
         assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1
     res = runner.invoke(robot_app, ["fk", "--q=-10,0,90,0,90,0"])
     assert res.exit_code == 0 and "mm" in res.output
+
+
+# --- the VP6242 against an independent standard-DH chain -------------------------------------
+# Written from the DH convention (Craig / Spong standard DH, T_i = Rz(theta_i) Tz(d_i) Tx(a_i)
+# Rx(alpha_i), theta_i = q_i + offset_i) and the public VP6242 parameters of facts.md, with
+# scipy's rotations; it shares no code with momentvs.robot.dh.
+
+PUBLIC_DH = {  # facts.md: EASY-SPARC denso_fkm.m / robotics-toolbox style DensoVP6242
+    "offset": [0.0, np.pi / 2, -np.pi / 2, 0.0, 0.0, 0.0],
+    "d": [0.125, 0.0, 0.0, 0.210, 0.0, 0.070],
+    "a": [0.0, 0.210, -0.075, 0.0, 0.0, 0.0],
+    "alpha": [np.pi / 2, 0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0.0],
+}
+PUBLIC_LIMITS_DEG = [(-160, 160), (-120, 120), (19, 160), (-160, 160), (-120, 120), (-360, 360)]
+
+
+def _homogeneous(rotation=None, translation=(0.0, 0.0, 0.0)) -> np.ndarray:
+    T = np.eye(4)
+    if rotation is not None:
+        T[:3, :3] = rotation.as_matrix()
+    T[:3, 3] = translation
+    return T
+
+
+def _joint_constants():
+    """Per joint, the part of its link transform that q does not change: Tz(d) Tx(a) Rx(alpha)."""
+    return [
+        _homogeneous(translation=(0.0, 0.0, d))
+        @ _homogeneous(translation=(a, 0.0, 0.0))
+        @ _homogeneous(Rotation.from_euler("x", alpha))
+        for d, a, alpha in zip(PUBLIC_DH["d"], PUBLIC_DH["a"], PUBLIC_DH["alpha"], strict=True)
+    ]
+
+
+_JOINT_CONSTANTS = _joint_constants()
+
+
+def _independent_fk(q, base, tool) -> np.ndarray:
+    """world <- tool: base, then Rz(theta) Tz(d) Tx(a) Rx(alpha) per joint, then tool."""
+    theta = np.asarray(q, dtype=float) + PUBLIC_DH["offset"]
+    Rz = Rotation.from_euler("z", theta[:, None]).as_matrix()
+    T = np.asarray(base, dtype=float)
+    for R, C in zip(Rz, _JOINT_CONSTANTS, strict=True):
+        A = np.eye(4)
+        A[:3, :3] = R
+        T = T @ A @ C
+    return T @ tool
+
+
+# 8th-order central differences (error O(h^8)): weights of f(q + k h), k = 1..4
+_FD_WEIGHTS = np.array([4 / 5, -1 / 5, 4 / 105, -1 / 280])
+
+
+def _fd_jacobian(q, base, tool, h=1e-2) -> np.ndarray:
+    """World-frame screw Jacobian of the tool by finite differences of _independent_fk."""
+    R = _independent_fk(q, base, tool)[:3, :3]
+    J = np.empty((6, 6))
+    for i in range(6):
+        dT = np.zeros((4, 4))
+        for k, w in enumerate(_FD_WEIGHTS, start=1):
+            dq = np.zeros(6)
+            dq[i] = k * h
+            dT += w * (_independent_fk(q + dq, base, tool) - _independent_fk(q - dq, base, tool))
+        dT /= h
+        W = dT[:3, :3] @ R.T  # skew: [w]x
+        J[:3, i] = dT[:3, 3]
+        J[3:, i] = 0.5 * (W[2, 1] - W[1, 2]), 0.5 * (W[0, 2] - W[2, 0]), 0.5 * (W[1, 0] - W[0, 1])
+    return J
+
+
+def _random_mount(rng) -> np.ndarray:
+    return _homogeneous(Rotation.random(random_state=rng), rng.uniform(-0.5, 0.5, 3))
+
+
+def _public_limit_configurations(rng, n) -> np.ndarray:
+    lim = np.radians(PUBLIC_LIMITS_DEG)
+    return rng.uniform(lim[:, 0], lim[:, 1], (n, 6))
+
+
+def test_vp6242_mounting_is_the_documented_one():
+    # world <- base: DH frame 0 350 mm above the target's table, 150 mm towards it, turned by
+    # pi about z; flange <- camera: Table 3.1's last row, Rz(-pi/6) then 20 mm along z
+    base = _homogeneous(Rotation.from_euler("z", np.pi), (0.15, 0.0, 0.35))
+    tool = _homogeneous(Rotation.from_euler("z", -np.pi / 6), (0.0, 0.0, 0.020))
+    assert np.allclose(ROBOT.base, base, rtol=0, atol=1e-15)
+    assert np.allclose(ROBOT.tool, tool, rtol=0, atol=1e-15)
+    assert np.allclose(np.degrees(ROBOT.qlim), PUBLIC_LIMITS_DEG, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("mount", ["lab", "none", "random"])
+def test_vp6242_fk_and_jacobian_match_independent_dh(mount):
+    rng = np.random.default_rng({"lab": 10, "none": 11, "random": 12}[mount])
+    qs = _public_limit_configurations(rng, 100)
+    worst_fk = worst_j = 0.0
+    for q in qs:
+        if mount == "lab":
+            robot = ROBOT
+        elif mount == "none":
+            robot = vp6242(base=np.eye(4), tool=np.eye(4))
+        else:
+            robot = vp6242(base=_random_mount(rng), tool=_random_mount(rng))
+        assert robot.within_limits(q)
+        T_ref = _independent_fk(q, robot.base, robot.tool)
+        worst_fk = max(worst_fk, np.abs(robot.fkine(q) - T_ref).max())
+        J_ref = _fd_jacobian(q, robot.base, robot.tool)
+        worst_j = max(worst_j, np.abs(robot.jacobian(q) - J_ref).max())
+        # the same screw in the base frame and in the camera (tool) frame: blockdiag(R^T, R^T)
+        for frame, R in (("base", robot.base[:3, :3]), ("tool", T_ref[:3, :3])):
+            J_frame = np.kron(np.eye(2), R.T) @ J_ref
+            assert np.abs(robot.jacobian(q, frame) - J_frame).max() < 1e-12, frame
+    assert worst_fk < 1e-12, worst_fk
+    assert worst_j < 1e-12, worst_j
+    # the batched paths agree with the single ones
+    if mount == "lab":
+        T_batch = ROBOT.fkine(qs)
+        J_batch = ROBOT.jacobian(qs)
+        for i in (0, len(qs) // 2, len(qs) - 1):
+            assert np.abs(T_batch[i] - _independent_fk(qs[i], ROBOT.base, ROBOT.tool)).max() < 1e-12
+            assert np.abs(J_batch[i] - _fd_jacobian(qs[i], ROBOT.base, ROBOT.tool)).max() < 1e-12
