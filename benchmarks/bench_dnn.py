@@ -1,21 +1,43 @@
-"""DNN pose-feature inference per frame (target: at most 0.2 ms on the CPU, issue 6).
+"""DNN pose features (thesis ch. 5): inference per frame (target at most 0.2 ms on the CPU,
+issue 6) and accuracy on the held-out realistic test set (target average scaled MAE 1.5e-3).
 
-Measured for the shipped model (or ``model`` given): the network alone on one view's moments
-(inputs + forward pass, numpy), and the servo feature set's ``measure`` (network + PBVS error
-and interaction matrix), the per-frame cost the servo loop pays on top of the image pipeline;
-and the refinement with the exact moment model (:mod:`momentvs.learn.dnn.refine`, used by
-``evaluate dnn``, not by the servo loop) per sample in a batch of 10,000 and for one view
-(compiled, and the batched numpy path on one sample).
+Run: ``python benchmarks/bench_dnn.py [--quick] [--out FILE]``. For the shipped model, each
+figure beside a baseline measured in the same run (or the thesis' figure):
+
+* the network on one view's moments (inputs + forward pass, numpy) against the batched
+  (data-set) path on the same view;
+* the servo loop's ``dnn`` feature set ``measure`` (network + PBVS error and L), the per-frame
+  cost the loop pays on top of the image pipeline, against the ``liu`` set's (Liu's moment
+  features and their L, the thesis' comparison method) on the same view;
+* the refinement with the exact moment model (:mod:`momentvs.learn.dnn.refine`, used by
+  ``evaluate dnn``, not by the servo loop) for one view, compiled, against the batched numpy
+  path on one sample; and per sample in a batch of 10,000 against the compiled one-view call;
+* the average scaled MAE on the test set of ``docs/dnn_results.md`` (re-rendered: 60,000
+  realistic samples, seed 2, coverage moments, the thesis split's test quarter, 15,000
+  samples), with the refinement and of the network alone, against the thesis' 1.54e-2
+  (Table 5.9). ``--quick``: 256 samples of that set, scored all.
 """
 
 from __future__ import annotations
 
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
+from _figures import standalone
+
+README_MEASURE = "DNN inference in the servo loop (feature set's measure)"
+README_MAE = (
+    "DNN pose, realistic test set (15,000), average scaled MAE: network + refinement "
+    "/ network alone"
+)
+README_REFINE = "... refinement cost, batch / one view (compiled)"
+
 
 def _per_call_us(fn, n: int) -> float:
+    """Best of 5 rounds of ``n`` calls [us a call]."""
     fn()
     best = np.inf
     for _ in range(5):
@@ -26,43 +48,142 @@ def _per_call_us(fn, n: int) -> float:
     return best * 1e6
 
 
-def main(model=None, n: int = 2000) -> dict:
-    """Print and return microseconds per frame (best of 5 rounds of ``n`` calls)."""
+def _speed(report, mdl, n: int, model) -> None:
+    from momentvs.experiments.methods import feature_set
     from momentvs.geometry import pose_from_thesis
-    from momentvs.learn.dnn.model import load_model
-    from momentvs.servo.feature_sets import FEATURE_SETS, DNNFeatureSet
+    from momentvs.servo.interface import View
+    from momentvs.setup.lab import POSES_MM_DEG
     from momentvs.sim.truth import camera_from_target, exact_moments
 
+    view = exact_moments(camera_from_target(pose_from_thesis(*POSES_MM_DEG["A"])))
+    m, mu = view.moments.m[None], view.moments.mu[None]
+    t_one = _per_call_us(lambda: mdl.predict_moments(view.moments), n)
+    t_batch = _per_call_us(lambda: mdl.predict(m, mu), n)
+    assert np.allclose(mdl.predict_moments(view.moments), mdl.predict(m, mu)[0], atol=1e-9)
+    c = mdl.config
+    report.add(
+        "dnn_predict_one_view",
+        t_one,
+        "us",
+        "the batched path on the same view",
+        t_batch,
+        note=f"{c.inputs} inputs, shared {c.shared}, trans {c.trans}, rot {c.rot}",
+    )
+    v = View(moments=view.moments, plane=view.plane)
+    sets = {name: feature_set(name, dnn_model=model) for name in ("dnn", "liu")}
+    t = {}
+    for name, fs in sets.items():
+        ref = fs.reference(v)
+        t[name] = _per_call_us(lambda fs=fs, ref=ref: fs.measure(v, ref), n)
+    report.add(
+        "dnn_feature_set_measure",
+        t["dnn"],
+        "us",
+        "the liu set's measure (same view)",
+        t["liu"],
+        target=200.0,
+        readme=README_MEASURE,
+    )
+    if mdl.refiner is None:
+        return
+    p = mdl.predict(m, mu)
+    t_ref1 = _per_call_us(lambda: mdl.refiner.refine_one(p[0], view.moments), max(n // 4, 10))
+    t_ref1_np = _per_call_us(lambda: mdl.refiner.refine(p, m, mu), max(n // 20, 5))
+    steps = mdl.refiner.iterations
+    report.add(
+        "dnn_refine_one_view",
+        t_ref1,
+        "us",
+        "the batched numpy path on one sample",
+        t_ref1_np,
+        readme=README_REFINE,
+        note=f"compiled, {steps} Gauss-Newton steps",
+    )
+    nb = 1000 if n < 1000 else 10000
+    mb, mub, pb = (np.repeat(a, nb, axis=0) for a in (m, mu, p))
+    t_batch_ref = _per_call_us(lambda: mdl.refiner.refine(pb, mb, mub), 1) / nb
+    report.add(
+        "dnn_refine_batch_per_sample",
+        t_batch_ref,
+        "us",
+        "the compiled one-view call, per sample",
+        t_ref1,
+        readme=README_REFINE,
+        note=f"batch of {nb}",
+    )
+
+
+def _accuracy(report, mdl, quick: bool) -> None:
+    from momentvs.datasets.generate import generate
+    from momentvs.datasets.split import split_indices
+    from momentvs.datasets.store import load_dataset
+    from momentvs.learn.dnn.evaluate import evaluate_model
+    from momentvs.setup.reference import table
+
+    thesis = table("table_5_9_final_mae")["average_scaled_mae"]
+    n = 256 if quick else 60000
+    with tempfile.TemporaryDirectory() as tmp:
+        p = Path(tmp) / "real_cov.npz"
+        t0 = time.perf_counter()
+        generate(
+            p,
+            n,
+            seed=2,
+            mode="render",
+            profile="realistic",
+            workers=1 if quick else 2,
+            moments="coverage",
+        )
+        t_gen = time.perf_counter() - t0
+        ds = load_dataset(p)
+        if not quick:  # the thesis split of docs/dnn_results.md: its test quarter
+            ds = ds.take(split_indices(ds.n, (0.5, 0.25, 0.25), np.random.default_rng(0))[2])
+        res = evaluate_model(mdl, ds)
+    what = "15,000 test samples" if not quick else f"{ds.n} samples (quick)"
+    note = (
+        f"{what} of real_cov (seed 2, realistic, coverage moments; rendered in "
+        f"{t_gen:.0f} s), {res['n_dropped']} dropped"
+    )
+    words = ("lower", "higher")
+    if res.get("refined"):
+        report.add(
+            "dnn_scaled_mae_refined",
+            res["average_scaled_mae"],
+            "scaled MAE",
+            "thesis Table 5.9",
+            thesis,
+            target=1.5e-3,
+            readme=README_MAE,
+            note=note,
+            words=words,
+        )
+        net = res["network"]["average_scaled_mae"]
+    else:
+        net = res["average_scaled_mae"]
+    report.add(
+        "dnn_scaled_mae_network",
+        net,
+        "scaled MAE",
+        "thesis Table 5.9",
+        thesis,
+        target=1.5e-3,
+        readme=README_MAE,
+        note=note,
+        words=words,
+    )
+
+
+def run(report, quick: bool = False, model=None) -> None:
+    """Add the inference, refinement and accuracy figures of ``model`` (default: shipped)."""
+    from momentvs.learn.dnn.model import load_model
+
     mdl = load_model(model)
-    view = exact_moments(camera_from_target(pose_from_thesis(314.05, 37.05, 413.32, 166.21,
-                                                             -11.40, -16.25)))  # fmt: skip
-    base = FEATURE_SETS["dnn"]
-    fs = DNNFeatureSet(base.name, base.features, base.gains,
-                       model_path=None if model is None else str(model))  # fmt: skip
-    ref = fs.reference(view.moments, view.plane)
-    out = {
-        "predict_us": _per_call_us(lambda: mdl.predict_moments(view.moments), n),
-        "feature_set_measure_us": _per_call_us(lambda: fs.measure(view.moments, ref), n),
-    }
-    if mdl.refiner is not None:
-        m, mu = view.moments.m[None], view.moments.mu[None]
-        p = mdl.predict(m, mu)
-        out["refine_one_us"] = _per_call_us(lambda: mdl.refiner.refine_one(p[0], view.moments),
-                                            n // 4)  # fmt: skip
-        out["refine_one_numpy_us"] = _per_call_us(lambda: mdl.refiner.refine(p, m, mu), n // 20)
-        mb, mub, pb = (np.repeat(a, 10000, axis=0) for a in (m, mu, p))
-        out["refine_batch_us"] = _per_call_us(lambda: mdl.refiner.refine(pb, mb, mub), 1) / 1e4
-    print(f"model {mdl.path} ({mdl.config.inputs}, shared {mdl.config.shared}, "
-          f"trans {mdl.config.trans}, rot {mdl.config.rot})")  # fmt: skip
-    print(f"predict one view (inputs + forward):  {out['predict_us']:.1f} us")
-    print(f"dnn feature set measure (s, L):       {out['feature_set_measure_us']:.1f} us "
-          f"(target <= 200 us)")  # fmt: skip
-    if "refine_one_us" in out:
-        print(f"refinement ({mdl.refiner.iterations} Gauss-Newton steps): "
-              f"{out['refine_batch_us']:.1f} us a sample in a batch; one view "
-              f"{out['refine_one_us']:.0f} us compiled, {out['refine_one_numpy_us']:.0f} us "
-              f"batched numpy")  # fmt: skip
-    return out
+    _speed(report, mdl, 200 if quick else 2000, model)
+    _accuracy(report, mdl, quick)
+
+
+def main(argv: list[str] | None = None):
+    return standalone("bench_dnn", run, argv)
 
 
 if __name__ == "__main__":

@@ -1,36 +1,31 @@
-"""Speed of the moment core: all features with interaction matrices, and mask moments.
+"""Speed of the moment core on one core: all features with interaction matrices, mask moments.
 
-Targets (issue 2): all features with their interaction matrices for 100,000 polygons of 8-20
-vertices in under 1 s on one core; moments of a 1280x720 mask in under 1 ms.
+Run: ``python benchmarks/bench_features.py [--quick] [--out FILE]``. Targets (issue 2): all 29
+features with their interaction matrices for 100,000 polygons of 8-20 vertices in under 1 s
+(quick: 2,000, target scaled); moments of a 1280x720 mask in under 1 ms. Baselines, timed in
+the same run on the same inputs:
+
+* the batch (moments + features + L) against the same calls one polygon at a time (the
+  single-view path, compiled interaction kernel), timed on 1,000 polygons and scaled;
+* the batch's exact moments (order 4) against ``cv2.moments`` of each polygon as a contour
+  (Green's theorem too, order 3 only), a Python loop over all of them;
+* the input simplicity check against the same run unchecked;
+* ``mask_moments`` (order 5) against ``cv2.moments(mask, binaryImage=True)`` (order 3) on the
+  same mask, and on an all-ones frame (the worst case).
 """
 
 from __future__ import annotations
 
-import os
-import time
+import cv2
+import numpy as np
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+from _figures import best_s, median_s, standalone
+from momentvs import FEATURE_NAMES, camera_preset, compute_features, mask_moments, polygon_moments
+from momentvs.moments import _as_padded_polygons
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
-
-from momentvs import (  # noqa: E402
-    FEATURE_NAMES,
-    camera_preset,
-    compute_features,
-    mask_moments,
-    polygon_moments,  # noqa: E402
-)
-
-
-def best_of(fn, repeat=5):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), float(np.median(times))
+README_ALL = "100,000 polygons of 8-20 vertices: moments + all 29 features + interaction matrices"
+README_MASK = "moments to order 5 of a 1280x720 mask (target 6 % of the frame)"
+PLANE = (0.1, -0.2, 3.0)
 
 
 def random_polygons(n, seed=0):
@@ -45,37 +40,68 @@ def random_polygons(n, seed=0):
     return polys
 
 
-def main() -> dict[str, float]:
-    cv2.setNumThreads(1)
-    n = 100_000
+def _polygons(report, quick: bool) -> None:
+    n = 2_000 if quick else 100_000
+    scale = n / 100_000
     polys = random_polygons(n)
-    planes = np.tile([0.1, -0.2, 3.0], (n, 1))
-    # pad once, as a batch producer (renderer, data set) would hand them over
-    from momentvs.moments import _as_padded_polygons
-
-    padded, counts, _ = _as_padded_polygons(polys)
-    results = {}
+    planes = np.tile(PLANE, (n, 1))
+    # padded once, as a batch producer (renderer, data set) would hand them over
+    padded, _, _ = _as_padded_polygons(polys)
 
     def moments_only():
         return polygon_moments(padded, order=4, check=False)
 
-    def everything_unchecked():
-        M = polygon_moments(padded, order=4, check=False)
-        return compute_features(M, planes)
+    def everything(check: bool):
+        return compute_features(polygon_moments(padded, order=4, check=check), planes)
 
-    def everything_checked():
-        M = polygon_moments(padded, order=4, check=True)
-        return compute_features(M, planes)
+    t_mom = best_s(moments_only, 3)
+    t_all = best_s(lambda: everything(False), 3)
+    t_chk = best_s(lambda: everything(True), 3)
+    contours = [p.astype(np.float32) for p in polys]
+    t_cv = best_s(lambda: [cv2.moments(c) for c in contours], 3)
+    n_one = 200 if quick else 1000
 
-    t_mom, _ = best_of(moments_only, 3)
-    t_all, _ = best_of(everything_unchecked, 3)
-    t_chk, _ = best_of(everything_checked, 3)
-    print(f"{n} polygons of 8-20 vertices (padded to 20), {len(FEATURE_NAMES)} features + L:")
-    print(f"  moments (order 4, exact)                 {t_mom * 1e3:8.1f} ms")
-    print(f"  moments + all features + interaction     {t_all * 1e3:8.1f} ms   (target < 1000 ms)")
-    print(f"  ... with the simplicity check of inputs  {t_chk * 1e3:8.1f} ms")
-    results.update(polygons_moments_s=t_mom, polygons_all_s=t_all, polygons_all_checked_s=t_chk)
+    def one_at_a_time():
+        for p in polys[:n_one]:
+            compute_features(polygon_moments(p, order=4, check=False), PLANE)
 
+    one_at_a_time()
+    t_one = best_s(one_at_a_time, 2) * n / n_one
+    tag = f"{n} polygons"
+    print(f"  ({tag} of 8-20 vertices, padded to 20; {len(FEATURE_NAMES)} features + L)")
+    report.add(
+        "polygons_features_L",
+        t_all,
+        "s",
+        f"one polygon a call (scaled from {n_one})",
+        t_one,
+        target=1.0 * scale,
+        readme=README_ALL,
+        note=tag,
+    )
+    report.add(
+        "polygons_moments",
+        t_mom,
+        "s",
+        "cv2.moments of each contour (order 3), a loop",
+        t_cv,
+        readme="... of which the exact moments (order 4)",
+        note=tag,
+    )
+    report.add(
+        "polygons_features_L_checked",
+        t_chk,
+        "s",
+        "the same unchecked",
+        t_all,
+        readme="... with the input simplicity check (O(V^2) sign tests)",
+        note=tag,
+        words=("faster", "slower: the check's cost"),
+    )
+
+
+def _masks(report, quick: bool) -> None:
+    reps = 20 if quick else 200
     intr = camera_preset("d415-1280x720")
     mask = np.zeros((720, 1280), np.uint8)
     t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
@@ -83,25 +109,45 @@ def main() -> dict[str, float]:
         [640 + 120 * np.cos(t) * (1 + 0.3 * np.sin(3 * t)), 360 + 90 * np.sin(t)], -1
     )
     cv2.fillPoly(mask, [outline.astype(np.int32)], 1)
-    full = np.ones((720, 1280), bool)
-
-    def copy_frame():
-        return mask.copy()
-
-    t_copy, m_copy = best_of(copy_frame, 200)
-    t_mask, m_mask = best_of(lambda: mask_moments(mask, intr, order=5), 200)
-    t_full, m_full = best_of(lambda: mask_moments(full, intr, order=5), 50)
-    t_cv, m_cv = best_of(lambda: cv2.moments(mask, binaryImage=True), 200)
-    print("1280x720 mask (target ~ 6 % of the frame), median:")
-    print(f"  frame copy (floor)                       {m_copy * 1e3:8.3f} ms")
-    print(f"  mask_moments, order 5                    {m_mask * 1e3:8.3f} ms   (target < 1 ms)")
-    print(
-        f"  cv2.moments, order 3 only (reference)    {m_cv * 1e3:8.3f} ms"
-        f"   ratio {m_mask / m_cv:.2f}"
+    full = np.ones((720, 1280), np.uint8)
+    t_copy = median_s(mask.copy, reps)
+    t_mask = median_s(lambda: mask_moments(mask, intr, order=5), reps)
+    t_cv = median_s(lambda: cv2.moments(mask, binaryImage=True), reps)
+    share = 100 * mask.mean()
+    report.add(
+        "mask_moments_720p",
+        t_mask * 1e3,
+        "ms",
+        "cv2.moments(binaryImage), order 3",
+        t_cv * 1e3,
+        target=1.0,
+        readme=README_MASK,
+        note=f"order 5, {share:.1f} % of the frame; frame copy {t_copy * 1e3:.3f} ms",
     )
-    print(f"  mask_moments, order 5, all-ones frame    {m_full * 1e3:8.3f} ms   (worst case)")
-    results.update(mask_ms=m_mask * 1e3, mask_full_ms=m_full * 1e3, cv2_moments_ms=m_cv * 1e3)
-    return results
+    t_full = median_s(lambda: mask_moments(full, intr, order=5), max(reps // 4, 10))
+    t_cvf = median_s(lambda: cv2.moments(full, binaryImage=True), max(reps // 4, 10))
+    report.add(
+        "mask_moments_720p_all_ones",
+        t_full * 1e3,
+        "ms",
+        "cv2.moments on the same frame",
+        t_cvf * 1e3,
+        note="worst case: every pixel set",
+    )
+
+
+def run(report, quick: bool = False) -> None:
+    """Add the polygon-batch and mask-moment figures to ``report`` (one thread)."""
+    from threadpoolctl import threadpool_limits
+
+    cv2.setNumThreads(1)
+    with threadpool_limits(1):
+        _polygons(report, quick)
+        _masks(report, quick)
+
+
+def main(argv: list[str] | None = None):
+    return standalone("bench_features", run, argv)
 
 
 if __name__ == "__main__":

@@ -1,12 +1,13 @@
 """Benchmark of the function-feature optimization (thesis 4.3): 500 epochs over 400,000 samples.
 
-Run: ``python benchmarks/bench_function.py [--epochs K] [--n N] [--full] [--no-baseline]``.
+Run: ``python benchmarks/bench_function.py [--quick] [--epochs K] [--n N] [--full] [--out FILE]``.
 Generates ``N`` (default 400,000) exact training samples and N/10 validation samples, then times
-``K`` (default 3) full epochs of :func:`~momentvs.learn.function.features.train` (cost function
+``K`` (default 3) full epochs of :func:`~momentvs.learn.function.train.train` (cost function
 I, one thread, the whole set a step, plus the validation pass) and extrapolates to 500 epochs
 (target <= 600 s). The baseline, timed in the same process on the same data, is a faithful copy
 of the training step this module replaced (the per-term closed form in float32 with its
-(N, 7, 51) table of fixed terms); the ratio is printed. ``--full`` runs all 500 epochs.
+(N, 7, 51) table of fixed terms), projected the same way (with the same preparation and
+set-up). ``--full`` runs all 500 epochs; ``--quick`` 2,048 samples, one epoch.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import tempfile
 import time
 from itertools import combinations
 from pathlib import Path
+
+from _figures import standalone
 
 N_TRAIN, EPOCHS, TARGET_S = 400_000, 500, 600.0
 
@@ -27,7 +30,8 @@ def legacy_inputs(model, mu, L_mu):
     """Inputs of the replaced closed form (float32)."""
     import torch
 
-    from momentvs.learn.function.features import _POS, _SIG
+    from momentvs.learn.function.structure import POSITIVE_INDEX as _POS
+    from momentvs.learn.function.structure import SIGNED_INDEX as _SIG
 
     sc = torch.tensor(model.structure.scales, dtype=mu.dtype)
     x, Lx = mu / sc, L_mu / sc[:, None]
@@ -100,13 +104,10 @@ def legacy_epoch_seconds(tr, va, steps: int = 2) -> float:
     """Seconds of one epoch (one full-batch Adam step + validation) of the replaced code."""
     import torch
 
-    from momentvs.learn.function.features import (
-        CostWeights,
-        FunctionFeature,
-        FunctionStructure,
-        cost_terms,
-        moment_scales,
-    )
+    from momentvs.learn.function.config import CostWeights
+    from momentvs.learn.function.costs import cost_terms
+    from momentvs.learn.function.model import FunctionFeature
+    from momentvs.learn.function.structure import FunctionStructure, moment_scales
 
     model = FunctionFeature(FunctionStructure(moment_scales(tr))).init_random(0).float()
     inp = legacy_inputs(model.double(), tr.mu, tr.L_mu)
@@ -135,18 +136,18 @@ def legacy_epoch_seconds(tr, va, steps: int = 2) -> float:
 # --- the benchmark ------------------------------------------------------------------------------
 
 
-def main(argv: list[str] | None = None) -> dict[str, float]:
+def run(report, quick: bool = False, epochs: int | None = None, n: int | None = None) -> None:
+    """Add the epoch time and the projected 500 epochs, each against the replaced step."""
     import torch
 
     from momentvs.datasets.generate import generate
     from momentvs.datasets.store import load_dataset
-    from momentvs.learn.function.features import TrainConfig, _kernels, prepare, train
+    from momentvs.learn.function.config import TrainConfig
+    from momentvs.learn.function.model import fused_kernels as _kernels
+    from momentvs.learn.function.train import prepare, train
 
-    argv = sys.argv[1:] if argv is None else argv
-    k = EPOCHS if "--full" in argv else 3
-    if "--epochs" in argv:
-        k = int(argv[argv.index("--epochs") + 1])
-    n = int(argv[argv.index("--n") + 1]) if "--n" in argv else N_TRAIN
+    k = epochs if epochs is not None else (1 if quick else 3)
+    n = n if n is not None else (2048 if quick else N_TRAIN)
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     _kernels()
@@ -154,7 +155,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         generate(d / "tr.npz", n, seed=1, mode="exact", workers=1)
-        generate(d / "va.npz", n // 10, seed=2, mode="exact", workers=1)
+        generate(d / "va.npz", max(n // 10, 64), seed=2, mode="exact", workers=1)
         t0 = time.perf_counter()
         tr, va = prepare(load_dataset(d / "tr.npz")), prepare(load_dataset(d / "va.npz"))
         prep_s = time.perf_counter() - t0
@@ -164,34 +165,36 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     res = train(tr, va, TrainConfig(axis="x", cost=1, epochs=k))
     per_epoch = res.seconds / k
     setup = max(0.0, setup_and_one - per_epoch)
-    total = prep_s + setup + EPOCHS * per_epoch * (N_TRAIN / n)
-    out = {
-        "n_train": float(tr.n),
-        "kernel_load_s": compile_s,
-        "prepare_s": prep_s,
-        "setup_s": setup,
-        "epoch_s": per_epoch,
-        "epochs_timed": float(k),
-        "projected_500_epochs_s": total,
-    }
-    print(f"train function, cost I, {tr.n} samples (+{va.n} validation), 1 thread, full batch:")
-    print(
-        f"  kernels {compile_s:.1f} s (compiled once, then cached), prepare {prep_s:.1f} s, "
-        f"set-up {setup:.1f} s, {per_epoch:.3f} s/epoch ({k} timed)"
+    scale = N_TRAIN / n
+    total = prep_s + setup + EPOCHS * per_epoch * scale
+    base = legacy_epoch_seconds(tr, va, steps=1 if quick else 2)
+    base_total = prep_s + setup + EPOCHS * base * scale
+    readme = "function features, 500 epochs x 400,000 samples (projected from 3 epochs)"
+    baseline = "the replaced float32 per-term step, same data"
+    note = (
+        f"{tr.n} samples (+{va.n} validation), cost I, 1 thread, full batch; kernels "
+        f"{compile_s:.1f} s, prepare {prep_s:.1f} s, set-up {setup:.1f} s"
     )
-    verdict = "meets" if total <= TARGET_S else "misses"
-    print(
-        f"  500 epochs x {N_TRAIN}: {total:.0f} s projected ({verdict} the {TARGET_S:.0f} s target)"
+    report.add("function_epoch", per_epoch, "s", baseline, base, note=f"{k} epochs timed")
+    report.add(
+        "function_500_epochs_projected",
+        total,
+        "s",
+        baseline,
+        base_total,
+        target=TARGET_S,
+        readme=readme,
+        note=note,
     )
-    if "--no-baseline" not in argv:
-        base = legacy_epoch_seconds(tr, va)
-        out["baseline_epoch_s"] = base
-        out["speedup"] = base / per_epoch
-        print(
-            f"  baseline (replaced float32 per-term step, same data): {base:.3f} s/epoch, "
-            f"{EPOCHS * base * (N_TRAIN / n):.0f} s projected; speed-up x{base / per_epoch:.2f}"
-        )
-    return out
+
+
+def main(argv: list[str] | None = None):
+    argv = sys.argv[1:] if argv is None else argv
+    k = EPOCHS if "--full" in argv else None
+    if "--epochs" in argv:
+        k = int(argv[argv.index("--epochs") + 1])
+    n = int(argv[argv.index("--n") + 1]) if "--n" in argv else None
+    return standalone("bench_function", lambda r, q: run(r, q, k, n), argv)
 
 
 if __name__ == "__main__":

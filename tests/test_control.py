@@ -4,16 +4,18 @@ import numpy as np
 import pytest
 
 from momentvs.errors import InputError
-from momentvs.geometry import pose_from_thesis, se3_exp, so3_exp
+from momentvs.geometry import pose_from_thesis, rotation_log, se3_exp, so3_exp
 from momentvs.servo.feature_sets import (
+    GAIN_CAP,
     LIU_GAINS,
     TABLE_5_11_LIU_GAINS,
     get_feature_set,
-    rotation_log,
-    theta_u_interaction,
 )
+from momentvs.servo.interface import View
 from momentvs.servo.law import AdaptiveGain, IBVSLaw, feature_error, pinv, saturate
 from momentvs.servo.metrics import converged, pose_error_mm_deg
+from momentvs.servo.moment_sets import DESIRED_PLANE, TRUE_PLANE
+from momentvs.servo.pose_sets import theta_u_interaction
 from momentvs.setup.lab import desired_pose
 from momentvs.sim.targets import load_target
 from momentvs.sim.truth import camera_from_target, exact_moments, project_outline
@@ -97,22 +99,47 @@ def test_adaptive_gain():
         AdaptiveGain(0.1, 1.0, 1.0)
 
 
-def test_table_5_11_defaults():
-    assert TABLE_5_11_LIU_GAINS == (0.9, 0.9, 150.0, 30.0, 60.0, 0.3)
-    assert LIU_GAINS == (0.9, 0.9, 1.0, 1.0, 1.0, 0.3)
+def _area_errors(gains, ticks=12, dz_mm=20.0, rate=30.0):
+    """Liu's area error, tick by tick, of a free camera servoed at ``rate`` from the desired
+    pose moved back by ``dz_mm`` (exact moments, no saturation: the law as it is)."""
+    fs, ref = _desired("liu")
+    law = IBVSLaw(gains, fs.interaction, angles=fs.angles)
+    T = pose_from_thesis(*(DESIRED_MM_DEG + [0, 0, dz_mm, 0, 0, 0]))
+    errs = []
+    for _ in range(ticks):
+        view = exact_moments(camera_from_target(T), TARGET)
+        s, L = fs.measure(View(view.moments, view.plane), ref)
+        e = fs.error(s, ref)
+        errs.append(e[2])
+        T = T @ se3_exp(law.velocity(e, L, ref.L) / rate)
+    return np.array(errs)
+
+
+def test_table_5_11_gains_capped_as_the_30_hz_loop_needs():
+    """Table 5.11's Liu gains read as rates: 150 1/s on the area is past what a 30 Hz loop can
+    follow (the sampled map e <- (1 - g dt) e has |1 - 150/30| = 4 > 1); the defaults capped at
+    GAIN_CAP give each tick the rate they promise."""
     assert get_feature_set("liu").gains == LIU_GAINS
+    assert max(LIU_GAINS) <= GAIN_CAP and LIU_GAINS[:2] == TABLE_5_11_LIU_GAINS[:2]
+    raw = _area_errors(TABLE_5_11_LIU_GAINS, ticks=4, dz_mm=1.0)
+    ratio = raw[1:] / raw[:-1]
+    assert np.all(ratio < -3.0), ratio  # flips sign and grows each tick: divergence
+    capped = _area_errors(LIU_GAINS, dz_mm=1.0)
+    ratio = capped[1:] / capped[:-1]
+    # no overshoot, and the decay per tick the capped rate promises, 1 - g dt (measured
+    # 0.9686 for 1 - 1/30 = 0.9667: the area is not linear in the depth)
+    assert np.all((ratio > 0) & (ratio < 1))
+    np.testing.assert_allclose(ratio, 1.0 - LIU_GAINS[2] / 30.0, atol=3e-3)
     with pytest.raises(InputError):
         get_feature_set("bogus")
 
 
 # --- structure at the desired pose ------------------------------------------------------------
-def _desired(name, plane_source=None):
-    fs = get_feature_set(name, plane_source)
+def _desired(name, plane=None):
+    fs = get_feature_set(name, plane, object_points=TARGET.outline_points())
     T = camera_from_target(T_DESIRED)
-    if name == "pbvs":
-        return fs, fs.reference(T)
     view = exact_moments(T, TARGET)
-    return fs, fs.reference(view.moments, view.plane)
+    return fs, fs.reference(View(view.moments, view.plane, T_cam_target=T))
 
 
 def test_liu_structure_at_desired_pose():
@@ -148,7 +175,7 @@ def test_invariants_structure_at_desired_pose(name):
 
 def test_pbvs_at_desired_pose_and_theta_u():
     fs, ref = _desired("pbvs")
-    s, L = fs.measure(project_outline(ref.T_cam_target, TARGET), ref, TARGET.outline_points())
+    s, L = fs.measure(View(points=project_outline(ref.T_cam_target, TARGET)), ref)
     assert np.allclose(s, 0, atol=1e-7) and np.allclose(L, np.eye(6), atol=1e-7)
     tu = np.array([0.3, -0.2, 0.5])
     assert np.allclose(rotation_log(so3_exp(tu)), tu)
@@ -158,13 +185,53 @@ def test_pbvs_at_desired_pose_and_theta_u():
     assert np.allclose(theta_u_interaction(tu) @ w, num, atol=1e-5)
 
 
-def test_plane_source_estimated_needs_plane():
-    fs, ref = _desired("liu", "estimated")
+AXES = ([1.0, 0, 0], [0, 0, 1.0], [-1.0, 2, 3], [0.3, -0.9, 0.01], [1e-7, 1.0, -1e-7])
+
+
+@pytest.mark.parametrize("d", [np.inf, 1.0, 0.1, 1e-3, 1e-6, 1e-9, 1e-12, 0.0])
+def test_rotation_log_round_trips_near_pi(d):
+    """theta-u of so3_exp(theta u) for theta = pi - d, to 1e-14 (the old arccos log of the
+    servo set lost ~1e-6 near pi, the IK's returned a vector 1.41 times too long)."""
+    theta = 0.5 if d == np.inf else np.pi - d
+    for a in AXES:
+        tu = theta * np.asarray(a) / np.linalg.norm(a)
+        R = so3_exp(tu)
+        r = rotation_log(R)
+        assert np.linalg.norm(r) <= np.pi + 1e-15
+        np.testing.assert_allclose(so3_exp(r), R, atol=1e-15)
+        err = np.linalg.norm(r - tu) if d > 0 else min(np.linalg.norm(r - tu),
+                                                         np.linalg.norm(r + tu))  # fmt: skip
+        assert err < 1e-14, (d, a, err)
+
+
+@pytest.mark.parametrize("theta", [0.0, 1e-12, 1e-9, 1e-7, 1e-4, 0.7, np.pi / 2])
+def test_rotation_log_near_zero_and_both_users(theta):
+    import importlib
+
+    ik = importlib.import_module("momentvs.robot.ik")
+    for a in AXES:
+        tu = theta * np.asarray(a) / np.linalg.norm(a)
+        np.testing.assert_allclose(rotation_log(so3_exp(tu)), tu, rtol=1e-12, atol=1e-20)
+    assert ik.rotation_log is rotation_log  # the IK's error screw uses the one log
+    e, _, err_rad = ik.pose_error(np.eye(4), np.diag([1.0, -1.0, -1.0, 1.0]))  # a half turn
+    assert np.isclose(err_rad, np.pi) and np.allclose(np.abs(e[3:]), [np.pi, 0, 0])
+
+
+def test_true_plane_needs_the_views_plane_desired_plane_does_not():
+    fs, ref = _desired("liu", TRUE_PLANE)
+    assert fs.plane_name == "true" and "plane" in fs.needs
     view = exact_moments(camera_from_target(T_DESIRED), TARGET)
-    with pytest.raises(InputError):
-        fs.measure(view.moments, ref)
-    s, _ = fs.measure(view.moments, ref, view.plane)
+    with pytest.raises(InputError, match="true plane"):
+        fs.measure(View(view.moments), ref)
+    s, _ = fs.measure(View(view.moments, view.plane), ref)
     assert np.allclose(s, ref.s)
+    # away from the desired pose the plane changes L, not s
+    T = camera_from_target(pose_from_thesis(*(DESIRED_MM_DEG + [10, 0, 30, 8, -6, 0])))
+    v2 = exact_moments(T, TARGET)
+    s_t, L_t = fs.measure(View(v2.moments, v2.plane), ref)
+    s_d, L_d = fs.with_plane(DESIRED_PLANE).measure(View(v2.moments), ref)
+    np.testing.assert_array_equal(s_t, s_d)
+    assert not np.allclose(L_t, L_d)
 
 
 # --- convergence on the exact path, free camera at 30 Hz ------------------------------------
@@ -174,12 +241,8 @@ def _servo(name, offset_mm_deg, steps, dt=1 / 30):
     T = pose_from_thesis(*(DESIRED_MM_DEG + offset_mm_deg))
     for k in range(steps):
         T_ct = camera_from_target(T)
-        if name == "pbvs":
-            pts = project_outline(T_ct, TARGET)
-            s, L = fs.measure(pts, ref, TARGET.outline_points())
-        else:
-            view = exact_moments(T_ct, TARGET)
-            s, L = fs.measure(view.moments, ref, view.plane)
+        view = exact_moments(T_ct, TARGET)
+        s, L = fs.measure(View(view.moments, view.plane, project_outline(T_ct, TARGET)), ref)
         T = T @ se3_exp(law(s, ref.s, L, ref.L) * dt)
         e = pose_error_mm_deg(T, T_DESIRED)[0]
         if converged(e, tol_mm=1.0, tol_deg=0.1):
@@ -201,15 +264,14 @@ def test_converges_from_small_offset(name, budget):
 
 def test_dnn_plane_estimator_is_close_to_the_true_plane():
     from momentvs.datasets.sampler import PoseSampler
-    from momentvs.servo.feature_sets import DNNPlaneEstimator
-    from momentvs.sim.truth import camera_from_target, exact_moments
+    from momentvs.experiments.methods import dnn_plane
 
-    est = DNNPlaneEstimator()
+    est = dnn_plane()
     T, _ = PoseSampler().sample(40, np.random.default_rng(5))
     ang, dz, flat = [], [], []
     for Ti in T:
         view = exact_moments(camera_from_target(Ti))
-        p, q = est(view.moments), view.plane
+        p, q = est(View(view.moments), None), view.plane
         ang.append(np.degrees(np.arccos(min(1.0, p @ q / np.linalg.norm(p) / np.linalg.norm(q)))))
         dz.append(abs(1.0 / p[2] - 1.0 / q[2]) * 1e3)
         flat.append(np.degrees(np.arccos(min(1.0, q[2] / np.linalg.norm(q)))))

@@ -189,21 +189,21 @@ def test_cli_train_and_evaluate_json(data, tmp_path):
 
 
 def test_dnn_feature_set_zero_at_desired(trained, data):
+    from momentvs.experiments.methods import feature_set
     from momentvs.geometry import pose_from_thesis
-    from momentvs.servo.feature_sets import FEATURE_SETS, DNNFeatureSet
+    from momentvs.servo.interface import View
     from momentvs.sim.targets import load_target
     from momentvs.sim.truth import camera_from_target, exact_moments
 
-    fs = FEATURE_SETS["dnn"]
-    fs = DNNFeatureSet(fs.name, fs.features, fs.gains, model_path=str(data / "model"))
+    fs = feature_set("dnn", dnn_model=data / "model")
     target = load_target("pin")
     view = exact_moments(camera_from_target(pose_from_thesis(307.5, 0, 300, 180, 0, 0)), target)
-    ref = fs.reference(view.moments, view.plane)
-    s, L = fs.measure(view.moments, ref)
+    ref = fs.reference(View(view.moments, view.plane))
+    s, L = fs.measure(View(view.moments), ref)
     np.testing.assert_allclose(s, 0.0, atol=1e-9)
     np.testing.assert_allclose(L, np.eye(6), atol=1e-9)
     v2 = exact_moments(camera_from_target(pose_from_thesis(317.5, 0, 300, 180, 0, 0)), target)
-    s2, _ = fs.measure(v2.moments, ref)
+    s2, _ = fs.measure(View(v2.moments), ref)
     assert np.all(np.isfinite(s2)) and np.linalg.norm(s2) > 0
 
 
@@ -228,10 +228,10 @@ def test_single_view_inputs_equal_batch(data, trained):
 
 def test_fast_pose_matrix_matches_geometry():
     from momentvs.geometry import pose_from_thesis
-    from momentvs.servo.feature_sets import _thesis_pose_matrix
+    from momentvs.servo.pose_sets import thesis_pose_matrix
 
     for p in ((314.05, 37.05, 413.32, 166.21, -11.40, -16.25), (250.0, -20, 200, 215, 30, 100)):
-        np.testing.assert_allclose(_thesis_pose_matrix(p), pose_from_thesis(*p), atol=1e-12)
+        np.testing.assert_allclose(thesis_pose_matrix(p), pose_from_thesis(*p), atol=1e-12)
 
 
 def test_shipped_model_servo_converges_free_camera():
@@ -251,13 +251,13 @@ def test_shipped_model_servo_converges_free_camera():
 
 
 def test_reference_averages_views(trained, data):
+    from momentvs.experiments.methods import feature_set
     from momentvs.moments import Moments
-    from momentvs.servo.feature_sets import FEATURE_SETS, DNNFeatureSet
+    from momentvs.servo.interface import View
 
-    base = FEATURE_SETS["dnn"]
-    fs = DNNFeatureSet(base.name, base.features, base.gains, model_path=str(data / "model"))
+    fs = feature_set("dnn", dnn_model=data / "model")
     ds = load_dataset(data / "val.npz")
-    views = [Moments(ds["m"][k], ds["mu"][k], 5) for k in range(2)]
+    views = [View(Moments(ds["m"][k], ds["mu"][k], 5)) for k in range(2)]
     one = fs.reference(views[0]).T_cam_target
     both = fs.reference(views + [views[0]]).T_cam_target
     R = both[:3, :3]
@@ -268,12 +268,9 @@ def test_reference_averages_views(trained, data):
 
 
 def test_fast_pbvs_error_matches_reference_functions():
-    from momentvs.geometry import pose_from_thesis
-    from momentvs.servo.feature_sets import (
-        _pbvs_error,
-        rotation_log,
-        theta_u_interaction,
-    )
+    from momentvs.geometry import pose_from_thesis, rotation_log
+    from momentvs.servo.pose_sets import pose_error_fast as _pbvs_error
+    from momentvs.servo.pose_sets import theta_u_interaction
 
     for p in ((1.0, -2, 3, 10, -20, 30), (0, 0, 0, 0, 0, 0), (5, 5, 5, 0.001, 0, 0),
               (0, 0, 0, 179.9999, 0, 0), (3, 2, 1, -120, 40, 75)):  # fmt: skip

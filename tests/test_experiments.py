@@ -1,6 +1,8 @@
 """Experiments and their CLI: servo sim JSON, outputs, compare, Monte-Carlo, tuning."""
 
+import csv
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -8,21 +10,42 @@ from typer.testing import CliRunner
 
 from momentvs.cli import app
 from momentvs.errors import InputError
-from momentvs.experiments.runs import (
-    POSES_MM_DEG,
-    SimConfig,
-    load_tuned,
-    random_initial_poses,
-    run_sim,
-    save_tuned,
-    wilson_interval,
-    with_tuned,
-)
+from momentvs.experiments.compare import fmt_number
+from momentvs.experiments.montecarlo import random_initial_poses, wilson_interval
+from momentvs.experiments.runs import POSES_MM_DEG, SimConfig, build_loop, run_sim, with_tuned
+from momentvs.experiments.tuned import load_tuned, save_tuned
+from momentvs.servo.metrics import dof_metrics
 from momentvs.setup.reference import servo_metrics
 
 runner = CliRunner()
 FAST = ["--robot", "free", "--exact", "--rate", "10"]
 DOFS = ("x", "y", "z", "rx", "ry", "rz")
+ERRS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")
+VELS = ("vx_m_s", "vy_m_s", "vz_m_s", "wx_rad_s", "wy_rad_s", "wz_rad_s")
+
+
+def _csv_metrics(path) -> dict:
+    """Tables 5.12-5.14's metrics recomputed from a run's log.csv (pose error mm/deg,
+    velocity mm/s and rad/s), and the last row's pose error."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    pe = np.array([[float(r[f"err_{k}"]) for k in ERRS] for r in rows])
+    v = np.array([[float(r[k]) for k in VELS] for r in rows])
+    v[:, :3] *= 1000.0
+    out = {}
+    for key, series in (("pose_error", pe), ("velocity", v)):
+        m = dof_metrics(series)
+        out[key] = {d: {k: float(m[k][i]) for k in ("rms", "max", "std")}
+                    for i, d in enumerate(DOFS)}  # fmt: skip
+    return out | {"final": dict(zip(ERRS, pe[-1], strict=True)), "rows": rows}
+
+
+def _assert_metrics_close(a, b, rtol=1e-7):
+    for key in ("pose_error", "velocity"):
+        for d in DOFS:
+            for stat in ("rms", "max", "std"):
+                x, y = a[key][d][stat], b[key][d][stat]
+                assert np.isclose(x, y, rtol=rtol, atol=1e-9), (key, d, stat, x, y)
 
 
 def test_servo_sim_json_shape():
@@ -59,46 +82,81 @@ def test_servo_sim_denso_unreachable_is_input_error():
         run_sim(SimConfig(initial=(307.5, 0, 900, 180, 0, 0), robot="denso", frames="exact"))
 
 
-def test_servo_sim_writes_outputs(tmp_path):
+def test_servo_sim_writes_outputs_that_agree_with_each_other(tmp_path):
     r = runner.invoke(app, ["servo", "sim", "--pose", "B", "--duration", "3", "--robot", "denso",
                             "--rate", "10", "--out", str(tmp_path)])  # fmt: skip
     assert r.exit_code == 0, r.output
-    for name in ("trajectory.png", "pose_error.png", "normalized_velocity.png", "centroid.png",
-                 "log.csv", "summary.json"):  # fmt: skip
-        assert (tmp_path / name).stat().st_size > 0, name
+    for name in ("trajectory.png", "pose_error.png", "normalized_velocity.png", "centroid.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["robot"] == "denso" and s["frames"] == "render" and s["iterations"] == 30
-    assert len((tmp_path / "log.csv").read_text().splitlines()) == 32
+    # the summary's metrics and final error are those of the logged steps
+    m = _csv_metrics(tmp_path / "log.csv")
+    _assert_metrics_close(s["metrics"], m)
+    for k in ERRS:
+        assert np.isclose(s["final_error"][k], m["final"][k], rtol=1e-8, atol=1e-9), k
+    rows = m["rows"]
+    assert len(rows) == s["iterations"] + 1 and rows[-1]["verdict"] == "stop"
+    assert np.isclose(float(rows[-1]["t_s"]) - float(rows[0]["t_s"]), s["duration_s"])
+    # the first row is the initial pose B (Table 5.10), desired - current its error
+    first = [float(rows[0][k]) for k in ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")]
+    np.testing.assert_allclose(first, POSES_MM_DEG["B"], atol=1e-5)
+    assert "wrote" in r.stdout and str(tmp_path / "log.csv") in r.stdout
 
 
-def test_compare_tiny(tmp_path):
-    r = runner.invoke(app, ["compare", "--methods", "liu,pbvs", "--poses", "A", "--duration", "2",
-                            *FAST, "--out", str(tmp_path)])  # fmt: skip
+def test_compare_report_numbers_are_the_runs_metrics(tmp_path):
+    methods = ("liu", "pbvs")
+    r = runner.invoke(app, ["compare", "--methods", ",".join(methods), "--poses", "A",
+                            "--duration", "2", *FAST, "--out", str(tmp_path)])  # fmt: skip
     assert r.exit_code == 0, r.output
     report = (tmp_path / "report.md").read_text()
-    assert "Initial pose A" in report and "thesis Liu" in report
-    assert (tmp_path / "trajectory_A.png").is_file()
-    assert (tmp_path / "A_liu" / "pose_error.png").is_file()
     res = json.loads((tmp_path / "compare.json").read_text())
-    assert set(res["runs"]["A"]) == {"liu", "pbvs"}
-    # the thesis' Liu figure (shipped Table 5.12) sits beside ours
-    assert servo_metrics()["A"]["pose_error"]["x"]["Liu"][0] == 30.883
-    assert "30.883" in report
-    row = res["tables"]["A"][0]
-    assert (row["data"], row["dof"], row["stat"]) == ("pose_error", "x", "rms")
-    assert row["thesis_liu"] == 30.883 and set(row["ours"]) == {"liu", "pbvs"}
+    assert (tmp_path / "trajectory_A.png").read_bytes()[:4] == b"\x89PNG"
+    thesis = servo_metrics()["A"]
+    # every cell of the report's pose-A table: ours recomputed from each run's log.csv, the
+    # thesis' Liu figure from the shipped Table 5.12
+    ours = {m: _csv_metrics(tmp_path / f"A_{m}" / "log.csv") for m in methods}
+    cells = {}
+    for line in report.splitlines():
+        parts = [p.strip() for p in line.strip("|").split("|")]
+        if len(parts) == 6 and parts[0] in ("pose_error", "velocity"):
+            cells[tuple(parts[:3])] = parts[3:]
+    assert len(cells) == 2 * 6 * 3
+    for (data, dof, stat), (liu, pbvs, th) in cells.items():
+        j = ("rms", "max", "std").index(stat)
+        assert th == fmt_number(thesis[data][dof]["Liu"][j]), (data, dof, stat)
+        for m, cell in zip(methods, (liu, pbvs), strict=True):
+            assert cell == fmt_number(ours[m][data][dof][stat]), (m, data, dof, stat, cell)
+    for m in methods:  # compare.json carries the same numbers unrounded
+        _assert_metrics_close(res["runs"]["A"][m]["metrics"], ours[m])
+        s = json.loads((tmp_path / f"A_{m}" / "summary.json").read_text())
+        assert s["metrics"] == res["runs"]["A"][m]["metrics"]
+    # the convergence line: state and final errors of each run's summary
+    conv = next(line for line in report.splitlines() if line.startswith("| A |"))
+    for m in methods:
+        fe = res["runs"]["A"][m]["final_error"]
+        et = max(abs(fe[k]) for k in ERRS[:3])
+        assert f"final {et:.1f} mm" in conv
     r = runner.invoke(app, ["compare", "--poses", "Z", *FAST])
     assert r.exit_code == 2 and r.stderr.startswith("error: ")
 
 
-def test_monte_carlo_tiny():
+def test_monte_carlo_counts_the_runs_it_made():
     r = runner.invoke(app, ["compare", "--methods", "pbvs", "--random", "3", "--seed", "1",
                             "--duration", "8", *FAST, "--json"])  # fmt: skip
     assert r.exit_code == 0, r.output
     res = json.loads(r.stdout)["methods"]["pbvs"]
-    assert res["runs"] + res["unreachable"] == 3
-    lo, hi = res["success_ci95"]
-    assert 0 <= lo <= res["success_rate"] <= hi <= 1
+    # the same runs one by one: the poses of seed 1, the k-th run with seed base + k
+    base = SimConfig(method="pbvs", duration_s=8, rate_hz=10, robot="free", frames="exact")
+    sums = [run_sim(replace(base, initial=p, seed=k)).summary
+            for k, p in enumerate(random_initial_poses(3, 1))]  # fmt: skip
+    ok = sum(s["converged"] for s in sums)
+    assert (res["runs"], res["unreachable"], res["converged"]) == (3, 0, ok)
+    assert res["success_rate"] == ok / 3
+    assert res["success_ci95"] == list(wilson_interval(ok, 3))
+    ttc = [s["time_to_converge_s"] for s in sums if s["converged"]]
+    assert res["median_time_to_converge_s"] == (float(np.median(ttc)) if ttc else None)
+    assert sum(res["stop_reasons"].values()) == 3
 
 
 def test_wilson_interval():
@@ -109,13 +167,23 @@ def test_wilson_interval():
     assert wilson_interval(0, 0) == (0.0, 1.0)
 
 
-def test_tune_gains_tiny():
+def test_tune_gains_reports_what_its_gains_do():
     pytest.importorskip("optuna")
+    from momentvs.experiments.tuning import evaluate_gains
+
     args = ["--method", "pbvs", "--trials", "2", "--train", "1", "--test", "1"]
     r = runner.invoke(app, ["tune", "gains", *args, "--duration", "4", "--rate", "10", "--json"])
     assert r.exit_code == 0, r.output
     res = json.loads(r.stdout)
-    assert len(res["best_gains"]) == 6 and set(res["held_out"]) == {"best", "default"}
+    assert all(0.05 <= g <= 2.0 for g in res["best_gains"]) and len(res["best_gains"]) == 6
+    # the first trial is the defaults (clipped to the range): the best is at least as good
+    base = SimConfig(method="pbvs", duration_s=4, rate_hz=10, robot="free", frames="exact")
+    poses = random_initial_poses(2, 0)
+    train, test = poses[:1], poses[1:]
+    assert res["train_score"] == evaluate_gains(res["best_gains"], train, base)["score"]
+    assert res["train_score"] <= evaluate_gains(res["default_gains"], train, base)["score"]
+    assert res["held_out"]["best"] == evaluate_gains(res["best_gains"], test, base)
+    assert res["held_out"]["default"] == evaluate_gains(res["default_gains"], test, base)
 
 
 def test_tune_gains_saves_a_tuned_file_that_servo_sim_reads(tmp_path):
@@ -132,6 +200,21 @@ def test_tune_gains_saves_a_tuned_file_that_servo_sim_reads(tmp_path):
     cfg = with_tuned(SimConfig(method="liu", duration_s=1, rate_hz=10, robot="free",
                                frames="exact", tuned=True), f)  # fmt: skip
     assert cfg.gains == tuple(entry["gains"]) and cfg.interaction == "desired"
+    # the run reads them as stated: its law holds the file's gains and interaction, its L the
+    # DNN's plane, and it runs as the same settings given by hand (and unlike the defaults)
+    loop, ctx = build_loop(cfg)
+    np.testing.assert_array_equal(loop.law.gains, entry["gains"])
+    assert loop.law.interaction == "desired" and loop.feature_set.plane_name == "dnn"
+    s_tuned = run_sim(cfg).summary
+    by_hand = SimConfig(method="liu", duration_s=1, rate_hz=10, robot="free", frames="exact",
+                        gains=tuple(entry["gains"]), interaction="desired",
+                        plane="dnn")  # fmt: skip
+    s_hand = run_sim(by_hand).summary
+    s_default = run_sim(replace(by_hand, gains=None, interaction=None, plane=None)).summary
+    assert s_tuned["gains"] == entry["gains"] and s_tuned["plane"] == "dnn"
+    for k in ("final_error", "metrics", "time_to_converge_s", "iterations", "gains"):
+        assert s_tuned[k] == s_hand[k], k
+    assert s_tuned["final_error"] != s_default["final_error"]
     # explicit settings win over the tuned ones
     cfg2 = with_tuned(SimConfig(method="liu", interaction="mean", gains=(0.5,)), f)
     assert cfg2.interaction == "mean" and cfg2.gains == (0.5,)

@@ -20,8 +20,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from momentvs.cli.servo import LiveOptions, run_live
 from momentvs.errors import InputError
+from momentvs.experiments.live import LiveOptions, run_live
 from momentvs.io.robot_server import RobotServer, initial_joints
 from momentvs.robot import vp6242
 from momentvs.servo.loop import Frame
@@ -275,6 +275,35 @@ def test_sim_robot_live_and_dry_run():
     assert d["live"]["dry_run"] and d["stop_reason"] == "duration"
     assert np.ptp(dry["log"].positions, axis=0).max() == 0.0  # nothing moved
     assert np.abs(dry["log"].velocity[:-1]).max() > 0  # but commands were computed
+
+
+def test_live_runner_stops_and_closes_whatever_ends_the_set_up():
+    """servo.live.LiveRunner: an exception before or during the run sends zero velocity and
+    closes the camera and the link; a normal end closes them and leaves the stop to the loop."""
+    from momentvs.servo.live import LiveRunner
+
+    calls = []
+
+    class Robot:
+        def stop(self):
+            calls.append("stop")
+
+        def close(self):
+            calls.append("close")
+
+    class Camera:
+        def close(self):
+            calls.append("camera closed")
+
+    with pytest.raises(ZeroDivisionError):
+        with LiveRunner(Robot(), clock=None, link=object(), status=False) as runner:
+            runner.source = Camera()
+            raise ZeroDivisionError  # e.g. the reference of the desired view fails
+    assert calls == ["stop", "camera closed", "close"]
+    calls.clear()
+    with LiveRunner(Robot(), clock=None, status=False) as runner:
+        runner.source = Camera()
+    assert calls == ["camera closed"] and runner.stop_override() is None
 
 
 def test_dry_run_over_udp_sends_nothing():

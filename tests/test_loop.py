@@ -6,19 +6,17 @@ import pytest
 from momentvs.geometry import adjoint, invert, pose_from_thesis, se3_exp
 from momentvs.moments import Moments
 from momentvs.robot import solve_ik, vp6242
-from momentvs.servo.feature_sets import get_feature_set
-from momentvs.servo.law import IBVSLaw
-from momentvs.servo.loop import (
+from momentvs.servo.adapters import (
     ExactFrameSource,
-    Frame,
     FreeCameraAdapter,
     RenderFrameSource,
-    RobotState,
-    ServoLoop,
     SimDensoAdapter,
-    StopReason,
     transform_screw,
 )
+from momentvs.servo.feature_sets import get_feature_set
+from momentvs.servo.interface import View
+from momentvs.servo.law import IBVSLaw
+from momentvs.servo.loop import Frame, RobotState, ServoLoop, StopReason
 from momentvs.servo.metrics import converged
 from momentvs.setup.lab import desired_pose
 from momentvs.sim.render import Renderer
@@ -34,21 +32,16 @@ OFFSET = np.array([20.0, -20.0, 20.0, 5.0, -5.0, 5.0])
 
 def _reference(fs):
     T = camera_from_target(T_DESIRED)
-    if fs.name == "pbvs":
-        return fs.reference(T)
     view = exact_moments(T, TARGET)
-    return fs.reference(view.moments, view.plane)
+    return fs.reference(View(view.moments, view.plane, T_cam_target=T))
 
 
 def _loop(name, robot, source=None, rate=15.0, pipeline=None, **kw):
-    fs = get_feature_set(name)
+    fs = get_feature_set(name, object_points=TARGET.outline_points())
     ref = _reference(fs)
     law = IBVSLaw(fs.gains, fs.interaction, angles=fs.angles, max_linear=0.1, max_angular=0.5)
     source = ExactFrameSource(robot, TARGET) if source is None else source
-    return ServoLoop(
-        source, fs, ref, law, robot, pipeline, rate_hz=rate, T_desired=T_DESIRED,
-        object_points=TARGET.outline_points(), **kw,
-    )  # fmt: skip
+    return ServoLoop(source, fs, ref, law, robot, pipeline, rate_hz=rate, T_desired=T_DESIRED, **kw)
 
 
 def _start(offset=OFFSET):
@@ -90,7 +83,7 @@ def test_loop_on_rendered_frames():
     # the reference from a rendered desired view, measured like the run's frames
     ref_view = pipe.process(renderer.render(camera_from_target(T_DESIRED)))
     plane = exact_moments(camera_from_target(T_DESIRED), TARGET).plane
-    loop.reference = loop.feature_set.reference(ref_view.moments, plane)
+    loop.reference = loop.feature_set.reference(View(ref_view.moments, plane))
     pipe.reset()
     log = loop.run(12)
     e0, e1 = np.abs(log.pose_error_mm_deg[0]), np.abs(log.pose_error_mm_deg[-1])
@@ -226,3 +219,35 @@ def test_transform_screw_and_protocol():
     assert np.allclose(transform_screw(transform_screw(v, T), invert(T)), v)
     assert isinstance(FreeCameraAdapter(np.eye(4)), RobotAdapter)
     assert isinstance(RobotState(0.0, np.eye(4)).T_world_cam, np.ndarray)
+
+
+def test_a_pose_estimator_handed_in_drives_the_loop_straight():
+    """The loop takes any FeatureSet: a learned pose set on an injected estimator (here an
+    oracle: the free camera's own pose) servoes like PBVS, on a straight line (eq. 2.7 with
+    L = blockdiag(R, L_theta-u), s* = 0)."""
+    from momentvs.servo.metrics import path_length_ratio
+    from momentvs.servo.pose_sets import LearnedPoseFeatureSet
+
+    cam = FreeCameraAdapter(_start())
+
+    class Oracle:
+        calls = 0
+
+        def pose(self, moments):
+            Oracle.calls += 1
+            return cam.camera.T.copy()
+
+    fs = LearnedPoseFeatureSet("oracle", (0.5,) * 6, Oracle())
+    view = exact_moments(camera_from_target(T_DESIRED), TARGET)
+    T_star = cam.camera.T.copy()
+    cam.camera.T = T_DESIRED.copy()  # the reference is the estimate at the desired pose
+    ref = fs.reference(View(view.moments, view.plane))
+    cam.camera.T = T_star
+    law = IBVSLaw(fs.gains, fs.interaction, angles=fs.angles, max_linear=0.1, max_angular=0.5)
+    log = ServoLoop(ExactFrameSource(cam, TARGET), fs, ref, law, cam, rate_hz=15.0,
+                    T_desired=T_DESIRED).run(22)  # fmt: skip
+    assert Oracle.calls == 1 + log.iterations
+    assert converged(log.pose_error_mm_deg[-1], tol_mm=1e-3, tol_deg=1e-4)
+    assert path_length_ratio(log.positions, T_DESIRED[:3, 3]) < 1.0 + 1e-6
+    with pytest.raises(Exception, match="not a FeatureSet"):
+        ServoLoop(ExactFrameSource(cam, TARGET), object(), ref, law, cam)

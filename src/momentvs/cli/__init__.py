@@ -10,10 +10,11 @@ from momentvs.cli.dataset import dataset_app
 from momentvs.cli.features import features_command
 from momentvs.cli.function import evaluate_function_command, train_function_command
 from momentvs.cli.learn import evaluate_app, train_app, tune_dnn_command
+from momentvs.cli.live import live_command
 from momentvs.cli.render import render_command
 from momentvs.cli.robot import robot_app
+from momentvs.cli.robot_server import robot_server_command
 from momentvs.cli.servo import compare_command, servo_app, tune_app
-from momentvs.io.robot_server import robot_server_command
 
 app = sub_app(
     "momentvs: image-moment-based visual servoing (moments, interaction matrices, features)."
@@ -48,6 +49,7 @@ def demo_command() -> None:
 
 app.add_typer(robot_app, name="robot", help="Forward and inverse kinematics of the arm.")
 app.command("render")(render_command)
+servo_app.command("live")(live_command)
 app.add_typer(servo_app, name="servo")
 app.command("compare")(compare_command)
 app.add_typer(tune_app, name="tune")

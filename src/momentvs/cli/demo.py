@@ -86,7 +86,8 @@ def run_demo(target: str = "pin", servo: bool = True) -> None:
 
 def _servo_comparison(console, target: str) -> None:
     from momentvs.cli.servo import _print_compare
-    from momentvs.experiments.runs import SimConfig, compare
+    from momentvs.experiments.compare import compare
+    from momentvs.experiments.runs import SimConfig
     from momentvs.setup.reference import servo_metrics
 
     console.print(

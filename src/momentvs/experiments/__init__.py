@@ -1,2 +1,8 @@
-"""Servo experiments of thesis 5.6 above the servo layer: single runs built from options,
-the A-E comparison, Monte-Carlo, gain tuning and reports."""
+"""Servo experiments of thesis 5.6, above the servo layer.
+
+Modules: :mod:`.methods` (method names resolved into feature sets, with the learned models),
+:mod:`.runs` (one simulated run: SimConfig, run_sim, summarize, outputs), :mod:`.compare` (the
+A-E comparison, Tables 5.12-5.14, the Markdown report), :mod:`.montecarlo` (random initial
+poses, Wilson intervals), :mod:`.tuning` (Optuna gain search), :mod:`.tuned` (the tuned-gains
+file), :mod:`.live` (``servo live`` assembled from its options).
+"""

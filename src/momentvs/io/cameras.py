@@ -32,7 +32,8 @@ import numpy as np
 from momentvs.camera import Intrinsics, camera_preset
 from momentvs.errors import InputError
 from momentvs.io.udp import SimClock
-from momentvs.servo.loop import Frame, RenderFrameSource
+from momentvs.servo.adapters import RenderFrameSource
+from momentvs.servo.loop import Frame
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -59,7 +60,7 @@ class SimCamera:
     """The simulator's renderer driven by the pose the robot reports (``--camera sim``).
 
     Each call renders the view from ``robot.state().T_world_cam``
-    (:class:`~momentvs.servo.loop.RenderFrameSource`: the frame also carries the exact
+    (:class:`~momentvs.servo.adapters.RenderFrameSource`: the frame also carries the exact
     plane and outline points), stamped with the loop clock like a real camera's frames.
     """
 

@@ -1,9 +1,9 @@
 """A simulated Denso controller behind the UDP protocol of :mod:`.udp` (thesis 3.3.1, 3.3.3).
 
-``momentvs robot-server --listen 127.0.0.1:PORT`` stands in for the lab PC (PC 1 of Fig. 3.11)
-running the Quanser Simulink model: it receives commands from the vision computer, drives a
-simulated VP6242 (:class:`~momentvs.robot.SimArm`, public DH model of
-:func:`~momentvs.robot.vp6242`) and sends its joint state back.
+``momentvs robot-server --listen 127.0.0.1:PORT`` (:mod:`momentvs.cli.robot_server`) stands
+in for the lab PC (PC 1 of Fig. 3.11) running the Quanser Simulink model: it receives commands
+from the vision computer, drives a simulated VP6242 (:class:`~momentvs.robot.SimArm`, public
+DH model of :func:`~momentvs.robot.vp6242`) and sends its joint state back.
 
 Every datagram is validated (size, NaN/inf, limits: joint rates within the drive limits,
 Cartesian speeds within ``max_linear``/``max_angular``, a pose within reach of the base); a
@@ -35,7 +35,6 @@ from collections.abc import Callable
 
 import cv2
 import numpy as np
-import typer
 
 from momentvs.errors import InputError
 from momentvs.io.udp import (
@@ -48,7 +47,7 @@ from momentvs.io.udp import (
     parse_address,
 )
 
-__all__ = ["RobotServer", "describe", "initial_joints", "robot_server_command"]
+__all__ = ["RobotServer", "describe", "initial_joints", "stderr_log"]
 
 _REACH_M = 0.70  # VP6242: d1 + a2 + d4 + d6 ~ 0.62 m, plus the camera mount and slack
 
@@ -127,7 +126,7 @@ class RobotServer:
         self.state_period = 1.0 / state_rate_hz if state_rate_hz > 0 else None
         self.reply = None if reply is None else parse_address(reply)
         self.link = UDPLink(listen, framed=framed, recv_count=6, clock=lambda: self.arm.t)
-        self._log = log if log is not None else _stderr_log
+        self._log = log if log is not None else stderr_log
         self.rejected = Counter()  # by reason, including "limit" and those of the link
         self.commands = 0  # valid commands applied
         self.watchdog_trips = 0
@@ -349,7 +348,8 @@ class RobotServer:
         self.shutdown()
 
 
-def _stderr_log(msg: str) -> None:
+def stderr_log(msg: str) -> None:
+    """``robot-server: msg`` on stderr (the server's default log)."""
     sys.stderr.write(f"robot-server: {msg}\n")
     sys.stderr.flush()
 
@@ -364,7 +364,7 @@ def describe(server: RobotServer) -> str:
 
 
 # ---------------------------------------------------------------------------------------------
-# The command line
+# The start
 
 
 def initial_joints(model, pose: str | None = None, initial=None, q0_deg=None) -> np.ndarray | None:
@@ -372,8 +372,7 @@ def initial_joints(model, pose: str | None = None, initial=None, q0_deg=None) ->
 
     Raises InputError for an unknown name or an unreachable pose; None when nothing is given.
     """
-    from momentvs.geometry import pose_from_thesis
-    from momentvs.robot import solve_ik
+    from momentvs.servo.build import joints_at
     from momentvs.setup.lab import POSES_MM_DEG
 
     given = [x is not None for x in (pose, initial, q0_deg)]
@@ -393,77 +392,4 @@ def initial_joints(model, pose: str | None = None, initial=None, q0_deg=None) ->
         initial = POSES_MM_DEG[key]
     if initial is None:
         return None
-    ik = solve_ik(model, pose_from_thesis(*initial))
-    if not ik.reachable:
-        raise InputError(
-            f"pose {tuple(round(float(v), 2) for v in initial)} (mm, deg) is unreachable by the "
-            f"Denso within its joint limits (best residual {ik.error_m * 1e3:.3g} mm)"
-        )
-    return ik.q
-
-
-def robot_server_command(
-    listen: str = typer.Option(f"{LOOPBACK}:5005", "--listen", help="HOST:PORT to bind"),
-    reply: str = typer.Option(None, "--reply", help="HOST:PORT for states (default: sender)"),
-    speed: float = typer.Option(1.0, "--speed", help="simulated clock, K times real time"),
-    duration: float = typer.Option(None, "--duration", help="wall seconds (default: Ctrl-C)"),
-    command: str = typer.Option("joint", "--command", help="joint, cartesian or pose"),
-    framed: bool = typer.Option(False, "--framed", help="framed datagrams (seq, stamp, CRC32)"),
-    state: str = typer.Option("q,qd", "--state", help="state layout: q, q,qd or t,q,qd"),
-    watchdog: float = typer.Option(0.25, "--watchdog", help="s without a command -> stop"),
-    state_rate: float = typer.Option(0.0, "--state-rate", help="also publish states (Hz)"),
-    pose_time: float = typer.Option(1 / 30, "--pose-time", help="pose commands: reach in (s)"),
-    pose: str = typer.Option(None, "--pose", help="start at Table 5.10 pose A..E"),
-    initial: str = typer.Option(None, "--initial", help="start at x,y,z,rx,ry,rz (mm, deg)"),
-    q0: str = typer.Option(None, "--q0", help="start at joints q1..q6 (deg)"),
-    quiet: bool = typer.Option(False, "--quiet", help="log nothing but errors"),
-    as_json: bool = typer.Option(False, "--json", help="print the final counters as JSON"),
-) -> None:
-    """Run the simulated Denso controller behind the UDP protocol (thesis 3.3.3).
-
-    Raw mode (default): each command is one datagram of 6 little-endian float64 (joint rates
-    rad/s, camera screw m/s rad/s, or pose m rad), each reply the joint state (--state). Bad
-    datagrams are counted and logged; the server keeps running until Ctrl-C or --duration.
-    """
-    import json
-
-    from momentvs.robot import vp6242
-
-    def nums(text, what):
-        try:
-            return [float(p) for p in text.split(",")]
-        except ValueError:
-            raise InputError(f"{what} must be comma-separated numbers, got {text!r}") from None
-
-    try:
-        if duration is not None and not (duration > 0 and math.isfinite(duration)):
-            raise InputError(f"--duration must be > 0 s, got {duration}")
-        model = vp6242()
-        q_start = initial_joints(
-            model, pose, None if initial is None else nums(initial, "--initial"),
-            None if q0 is None else nums(q0, "--q0"),
-        )  # fmt: skip
-        server = RobotServer(
-            listen, reply, q0=q_start, model=model, command=command, framed=framed, state=state,
-            speed=speed, watchdog_s=watchdog, state_rate_hz=state_rate, pose_time_s=pose_time,
-            log=(lambda m: None) if quiet else None,
-        )  # fmt: skip
-    except InputError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(code=2) from None
-    if not quiet:
-        _stderr_log(describe(server))
-    try:
-        stats = server.serve(duration)
-    except KeyboardInterrupt:
-        stats = server.stats()
-    finally:
-        server.shutdown()
-    if as_json:
-        sys.stdout.write(json.dumps(stats) + "\n")
-    elif not quiet:
-        _stderr_log(
-            f"stopped at t = {stats['t_s']:.3f} s: {stats['commands']} commands, "
-            f"{stats['rejected_total']} rejected {stats['rejected']}, "
-            f"{stats['watchdog_trips']} watchdog trips"
-        )
+    return joints_at(model, initial)

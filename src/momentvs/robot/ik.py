@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from momentvs.errors import InputError
-from momentvs.geometry import pose_to_thesis
+from momentvs.geometry import pose_to_thesis, rotation_log
 from momentvs.robot.dh import DHRobot, dh_transform
 
 __all__ = [
@@ -71,25 +71,6 @@ class IKResult:
     error_rad: float
     iterations: int
     method: str
-
-
-def rotation_log(R) -> np.ndarray:
-    """Rotation vector ``theta * axis`` of a rotation matrix (robust near 0 and pi)."""
-    R = np.asarray(R, dtype=float)
-    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = math.sqrt(w @ w)
-    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
-    th = math.atan2(s, c)
-    if s < 1e-12 and c > 0:
-        return w
-    if c < -0.99:  # near pi: axis from the symmetric part
-        B = 0.5 * (R + R.T) - c * np.eye(3)
-        k = int(np.argmax(np.diag(B)))
-        axis = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
-        if axis @ w < 0:
-            axis = -axis
-        return th * axis
-    return (th / s) * w
 
 
 def pose_error_of(robot: DHRobot, T_des, q) -> tuple[np.ndarray, float, float]:

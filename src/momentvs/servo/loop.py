@@ -3,10 +3,11 @@
 Each tick of :class:`ServoLoop` (period ``1 / rate_hz``):
 
 1. ask the frame source for a :class:`Frame` (an RGB image, or moments computed elsewhere,
-   e.g. :func:`momentvs.sim.render.exact_moments`; ``None`` when no new frame is ready);
+   e.g. :func:`momentvs.sim.truth.exact_moments`; ``None`` when no new frame is ready);
 2. image -> :class:`~momentvs.vision.ImagePipeline` -> moments (thesis 3.1.5), with the
    pipeline's validity verdict (thesis 3.4);
-3. moments -> the feature set's ``s`` and ``L`` (:mod:`.feature_sets`);
+3. the frame's :class:`~.interface.View` (moments, and what the simulator knows) -> the
+   feature set's ``s``, ``L`` and error ``e`` (:class:`~.interface.FeatureSet`);
 4. ``v = -L^+ diag(g) e`` (eq. 2.7, :class:`~.law.IBVSLaw`), the camera-frame screw;
 5. the robot adapter turns the camera screw into its own command (the simulated Denso: eq. 3.2,
    ``q_dot = J^-1 T_v v``) and holds it for one period.
@@ -19,9 +20,9 @@ logged (:class:`ServoLog`).
 
 Nothing here is specific to simulation: time comes from the frames (the simulator's clock,
 or the camera's timestamps), and with ``realtime=True`` the loop paces itself to ``rate_hz`` on
-the wall clock. The simulator lives in the adapters (:class:`FreeCameraAdapter`,
-:class:`SimDensoAdapter`) and sources (:class:`ExactFrameSource`, :class:`RenderFrameSource`);
-a hardware adapter (UDP to the robot controller) implements the same :class:`RobotAdapter`.
+the wall clock. The simulator lives in the adapters and sources of :mod:`.adapters`; a
+hardware adapter (UDP to the robot controller) implements the same :class:`RobotAdapter`.
+:mod:`.build` assembles loops, :mod:`.live` runs one in real time.
 """
 
 from __future__ import annotations
@@ -37,30 +38,22 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from momentvs.camera import Intrinsics, camera_preset, plane_coefficients, visible
 from momentvs.errors import InputError
-from momentvs.geometry import adjoint, invert
-from momentvs.moments import Moments, polygon_moments
-from momentvs.servo.feature_sets import MomentFeatureSet, PBVSFeatureSet, Reference
-from momentvs.servo.law import IBVSLaw, feature_error
+from momentvs.moments import Moments
+from momentvs.servo.interface import FeatureSet, Reference, View
+from momentvs.servo.law import IBVSLaw
 from momentvs.servo.metrics import pose_error_mm_deg
 from momentvs.vision.pipeline import Verdict
 
 __all__ = [
-    "ExactFrameSource",
     "Frame",
-    "FreeCameraAdapter",
-    "RenderFrameSource",
+    "FrameSource",
     "RobotAdapter",
     "RobotState",
     "ServoLog",
     "ServoLoop",
-    "SimDensoAdapter",
     "StopReason",
-    "transform_screw",
 ]
-
-_NEAR = 1e-3  # m: outline points closer to the camera plane than this count as lost
 
 
 class StopReason(enum.Enum):
@@ -91,9 +84,9 @@ class Frame:
     moments : Moments, optional
         Moments of the target's view, when computed without pixels (exact path).
     plane : (3,), optional
-        (A, B, C) of eq. 2.29 for ``plane_source="estimated"`` feature sets.
+        The true (A, B, C) of eq. 2.29 (the simulator's), for sets that take it.
     points : (V, 2), optional
-        The outline's vertices in normalized image coordinates, for PBVS's solvePnP.
+        The outline's vertices in normalized image coordinates (the simulator's), for PBVS.
     verdict : Verdict, optional
         A source's own validity verdict (the exact path checks visibility itself).
     """
@@ -137,193 +130,6 @@ class RobotAdapter(Protocol):
     def stop(self) -> RobotState:
         """Command zero velocity now; the state after stopping."""
         ...
-
-
-def transform_screw(v, T_a_b) -> np.ndarray:
-    """A screw given in frame b, re-expressed in frame a: ``Ad(T_a_b) v`` (camera -> ee, base).
-
-    ``v`` is ``(v, w)`` with ``v`` the velocity of b's origin; the result's linear part is the
-    velocity of a's origin (:func:`momentvs.geometry.adjoint`). With the camera as the DH
-    tool (as :func:`momentvs.robot.vp6242`), eq. 3.2's ``T_v`` is the rotation-only case.
-    """
-    return adjoint(np.asarray(T_a_b, dtype=float)) @ np.asarray(v, dtype=float)
-
-
-# ---------------------------------------------------------------------------------------------
-# Simulated robots
-
-
-class FreeCameraAdapter:
-    """A free-flying camera (ideal velocity control): ``T <- T exp(v dt)``."""
-
-    def __init__(self, T_world_cam):
-        from momentvs.robot import FreeCamera
-
-        self.camera = FreeCamera(T_world_cam)
-        self.t = 0.0
-
-    def state(self) -> RobotState:
-        return RobotState(self.t, self.camera.T.copy())
-
-    def step(self, v_cam, dt: float) -> RobotState:
-        self.camera.step(v_cam, dt)
-        self.t += dt
-        return self.state()
-
-    def stop(self) -> RobotState:
-        return self.state()
-
-
-class SimDensoAdapter:
-    """The simulated Denso VP6242: eq. 3.2 joint rates into a :class:`~momentvs.robot.SimArm`.
-
-    A command whose joint rates, held for ``dt``, would take a joint within ``limit_margin``
-    [rad] of a limit (moving towards it) is refused: the arm gets zero velocity and the state
-    reports :attr:`StopReason.JOINT_LIMIT`. The arm's internal step ``h`` can be as long as the
-    period: its first-order lag is integrated exactly for a constant command.
-    """
-
-    def __init__(
-        self,
-        robot,
-        q0,
-        *,
-        tau: float = 0.05,
-        h: float | None = 1.0 / 120.0,
-        noise_std: float = 0.0,
-        seed: int = 0,
-        limit_margin: float = math.radians(0.5),
-    ):
-        from momentvs.robot import SimArm
-
-        self.robot = robot
-        self.arm = SimArm(robot, q0, tau=tau, h=h or 1e-3, noise_std=noise_std, seed=seed)
-        self.limit_margin = float(limit_margin)
-        self._state = self._wrap(self.arm.state())
-
-    def _wrap(self, st, fault=None, detail="") -> RobotState:
-        return RobotState(st.t, st.T_world_cam, st.q, st.qd, fault, detail)
-
-    def state(self) -> RobotState:
-        return self._state
-
-    def step(self, v_cam, dt: float) -> RobotState:
-        from momentvs.robot import camera_to_joint_velocity
-
-        q = self._state.q
-        try:
-            qd = camera_to_joint_velocity(self.robot, q, v_cam)
-        except InputError as exc:
-            return self._refuse(StopReason.NON_FINITE, str(exc), dt)
-        q_next = self.arm.q + qd * dt
-        lo = self.robot.qlim[:, 0] + self.limit_margin
-        hi = self.robot.qlim[:, 1] - self.limit_margin
-        bad = ((q_next < lo) & (qd < 0)) | ((q_next > hi) & (qd > 0))
-        if np.any(bad):
-            j = int(np.argmax(bad))
-            side = "lower" if qd[j] < 0 else "upper"
-            lim = math.degrees(self.robot.qlim[j, 0 if side == "lower" else 1])
-            detail = (
-                f"joint {j + 1} at {math.degrees(self.arm.q[j]):.2f} deg would pass its "
-                f"{side} limit {lim:.0f} deg (margin {math.degrees(self.limit_margin):.2f} deg)"
-            )
-            return self._refuse(StopReason.JOINT_LIMIT, detail, dt)
-        self._state = self._wrap(self.arm.step(qd, dt))
-        return self._state
-
-    def _refuse(self, reason: StopReason, detail: str, dt: float) -> RobotState:
-        st = self.arm.step(np.zeros(self.robot.n), dt)
-        self._state = self._wrap(st, reason, detail)
-        return self._state
-
-    def stop(self) -> RobotState:
-        self.arm.qd[:] = 0.0  # a velocity-mode stop: the drive holds position
-        self._state = self._wrap(self.arm.state(), self._state.fault, self._state.detail)
-        return self._state
-
-
-# ---------------------------------------------------------------------------------------------
-# Simulated frame sources
-
-
-def _resolve_intrinsics(intrinsics) -> Intrinsics:
-    return intrinsics if isinstance(intrinsics, Intrinsics) else camera_preset(intrinsics)
-
-
-def _outline_in_camera(robot, T_world_target, outline):
-    """Robot state, camera <- target transform and the outline in the camera frame (None when
-    any vertex is behind or within 1 mm of the camera plane)."""
-    st = robot.state()
-    T = invert(st.T_world_cam) @ T_world_target
-    pts = outline @ T[:3, :3].T + T[:3, 3]
-    return st, T, None if np.any(pts[:, 2] <= _NEAR) else pts
-
-
-class ExactFrameSource:
-    """Exact moments of the target seen from the robot's current pose (no pixels).
-
-    The visibility test mirrors the pipeline's (thesis 3.4): every outline vertex at least
-    ``border_margin_px`` inside the image, else :attr:`Verdict.AT_BORDER` (some vertex still
-    inside) or :attr:`Verdict.TARGET_LOST`.
-    """
-
-    def __init__(
-        self,
-        robot: RobotAdapter,
-        target="pin",
-        intrinsics="d415-640x480",
-        T_world_target=None,
-        border_margin_px: float = 10.0,
-        order: int = 5,
-    ):
-        from momentvs.setup.lab import TARGET_POSE
-        from momentvs.sim.targets import load_target
-
-        self.robot = robot
-        self.target = load_target(target)
-        self.intrinsics = _resolve_intrinsics(intrinsics)
-        self.T_world_target = TARGET_POSE if T_world_target is None else T_world_target
-        self.margin = float(border_margin_px)
-        self.order = int(order)
-        self._outline = self.target.outline_points()
-
-    def __call__(self) -> Frame:
-        st, T, pts = _outline_in_camera(self.robot, self.T_world_target, self._outline)
-        if pts is None:
-            return Frame(st.t, verdict=Verdict.TARGET_LOST)
-        if not np.all(visible(pts, self.intrinsics, self.margin)):
-            seen = np.any(visible(pts, self.intrinsics))
-            return Frame(st.t, verdict=Verdict.AT_BORDER if seen else Verdict.TARGET_LOST)
-        xy = pts[:, :2] / pts[:, 2:3]
-        moments = polygon_moments(xy, order=self.order, check=False)
-        plane = plane_coefficients(T[:3, 2], T[:3, 3])
-        return Frame(st.t, moments=moments, plane=plane, points=xy)
-
-
-class RenderFrameSource:
-    """RGB frames rendered at the robot's current pose (:class:`momentvs.sim.render.Renderer`).
-
-    The frame also carries the exact plane and outline projection of the (un-jittered) pose:
-    the plane for ``plane_source="estimated"`` sets and the points for PBVS's solvePnP (the
-    correspondences a real detector would have to recover from the mask).
-    """
-
-    def __init__(self, robot: RobotAdapter, renderer, T_world_target=None):
-        from momentvs.setup.lab import TARGET_POSE
-
-        self.robot = robot
-        self.renderer = renderer
-        self.T_world_target = TARGET_POSE if T_world_target is None else T_world_target
-        self._outline = renderer.target.outline_points()
-        self._buf = np.empty(renderer.shape, np.uint8)
-
-    def __call__(self) -> Frame:
-        st, T, pts = _outline_in_camera(self.robot, self.T_world_target, self._outline)
-        if pts is None:
-            return Frame(st.t, verdict=Verdict.TARGET_LOST)
-        img = self.renderer.render(T, out=self._buf, incremental=True)
-        plane = plane_coefficients(T[:3, 2], T[:3, 3])
-        return Frame(st.t, image=img, plane=plane, points=pts[:, :2] / pts[:, 2:3])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -419,7 +225,8 @@ class ServoLoop:
     source : callable () -> Frame | None, or an iterator of them
         ``None`` (or a frame whose ``t`` does not advance) means no new frame this tick: the
         robot gets zero velocity, and after ``stall_timeout_s`` the loop stops (STALLED).
-    feature_set : MomentFeatureSet or PBVSFeatureSet
+    feature_set : FeatureSet
+        Measures each frame's :class:`~.interface.View` (:mod:`.interface`).
     reference : Reference
         s*, L* of the desired view (``feature_set.reference(...)``).
     law : IBVSLaw
@@ -436,20 +243,14 @@ class ServoLoop:
         Consecutive invalid frames tolerated (zero velocity meanwhile) before TARGET_LOST.
     T_desired : (4, 4), optional
         Desired camera pose ``world <- camera``, for the logged pose error.
-    object_points : (V, 3), optional
-        The outline in the target frame, for PBVS.
     stop_on_converged : (tol_mm, tol_deg, hold_s), optional
         Stop (CONVERGED) once the pose error has stayed within tolerance for ``hold_s``.
-    plane_estimator : callable (Moments) -> (A, B, C), optional
-        For ``plane_source="estimated"`` sets: the plane of each view from its moments (e.g.
-        :class:`~momentvs.servo.feature_sets.DNNPlaneEstimator`); without it the frame's
-        own ``plane`` (the simulator's truth) is used.
     """
 
     def __init__(
         self,
         source: FrameSource,
-        feature_set,
+        feature_set: FeatureSet,
         reference: Reference,
         law: IBVSLaw,
         robot: RobotAdapter,
@@ -460,18 +261,14 @@ class ServoLoop:
         stall_timeout_s: float = 0.5,
         max_invalid_frames: int = 0,
         T_desired=None,
-        object_points=None,
         stop_on_converged: tuple[float, float, float] | None = None,
-        plane_estimator: Callable | None = None,
     ):
         if not (rate_hz > 0 and math.isfinite(rate_hz)):
             raise InputError(f"rate must be a positive number of Hz, got {rate_hz}")
         if not stall_timeout_s > 0 or max_invalid_frames < 0:
             raise InputError("need stall_timeout_s > 0 and max_invalid_frames >= 0")
-        if isinstance(feature_set, PBVSFeatureSet) and object_points is None:
-            raise InputError("a PBVS loop needs the target's object_points")
-        if not isinstance(feature_set, MomentFeatureSet | PBVSFeatureSet):
-            raise InputError(f"unsupported feature set {type(feature_set).__name__}")
+        if not isinstance(feature_set, FeatureSet):
+            raise InputError(f"{type(feature_set).__name__} is not a FeatureSet (servo.interface)")
         self.source = source
         self.feature_set = feature_set
         self.reference = reference
@@ -483,10 +280,7 @@ class ServoLoop:
         self.stall_timeout_s = float(stall_timeout_s)
         self.max_invalid = int(max_invalid_frames)
         self.T_desired = None if T_desired is None else np.asarray(T_desired, dtype=float)
-        self.object_points = object_points
         self.stop_on_converged = stop_on_converged
-        self.plane_estimator = plane_estimator
-        self._pose_guess = None
 
     # -- one observation ------------------------------------------------------------------------
 
@@ -507,21 +301,9 @@ class ServoLoop:
             if not res.valid:
                 return res.reason, None, None, None, f"image pipeline: {res.reason.value}"
             moments = res.moments
-        fs, ref = self.feature_set, self.reference
         try:
-            if isinstance(fs, PBVSFeatureSet):
-                if frame.points is None:
-                    raise InputError("PBVS needs the outline's image points in the frame")
-                T = fs.estimate_pose(frame.points, self.object_points, self._pose_guess)
-                self._pose_guess = T
-                s, L = fs.from_pose(T, ref)
-            else:
-                if moments is None:
-                    raise InputError("the frame has neither an image nor moments")
-                plane = frame.plane
-                if self.plane_estimator is not None and fs.plane_source == "estimated":
-                    plane = self.plane_estimator(moments)
-                s, L = fs.measure(moments, ref, plane)
+            view = View(moments, frame.plane, frame.points)
+            s, L = self.feature_set.measure(view, self.reference)
         except InputError as exc:
             return None, moments, None, None, str(exc)
         return Verdict.OK, moments, s, L, ""
@@ -547,7 +329,7 @@ class ServoLoop:
         qd_log = np.full((N, nq), np.nan)
         c_log = np.full((N, 2), np.nan)
         verdicts: list[str] = []
-        angles = self.feature_set.angles
+        fs, ref = self.feature_set, self.reference
         reason, detail = StopReason.DURATION, f"ran {n_ticks * dt:.3f} s"
         stop_verdict = "stop"
         last_t = -math.inf
@@ -606,10 +388,10 @@ class ServoLoop:
             if not (np.all(np.isfinite(s)) and np.all(np.isfinite(L))):
                 reason, detail = StopReason.NON_FINITE, "feature or interaction matrix not finite"
                 break
-            e = feature_error(s, self.reference.s, angles)
+            e = fs.error(s, ref)
             e_log[i] = e
             try:
-                v = self.law.velocity(e, L, self.reference.L)
+                v = self.law.velocity(e, L, ref.L)
             except InputError as exc:
                 reason, detail = StopReason.NON_FINITE, f"control law: {exc}"
                 break

@@ -1,0 +1,117 @@
+"""``momentvs servo live`` (thesis 3.3): camera frames in, robot commands out, in real time.
+
+The command only; the run is :func:`momentvs.experiments.live.run_live` (options, method,
+robot and camera) on :class:`momentvs.servo.live.LiveRunner` (pacing, timing, safe stop).
+Registered on the ``servo`` group by :mod:`momentvs.cli`.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import typer
+
+from momentvs.cli.common import fail as _fail
+from momentvs.cli.common import parse_numbers
+from momentvs.cli.servo import (
+    DESIRED_TEXT,
+    GAINS_HELP,
+    METHOD_HELP,
+    MOMENTS_HELP,
+    gains_fields,
+    pose_key,
+)
+from momentvs.errors import InputError
+
+__all__ = ["live_command"]
+
+
+def live_command(
+    camera: str = typer.Option("sim", "--camera", help="realsense, opencv:N, frames:PATH or sim"),
+    robot: str = typer.Option("sim", "--robot", help="udp://HOST:PORT, sim or robodk"),
+    method: str = typer.Option("liu", "--method", help=METHOD_HELP),
+    pose: str = typer.Option(None, "--pose", help="start at Table 5.10 pose A..E"),
+    initial: str = typer.Option(None, "--initial", help="start at x,y,z,rx,ry,rz (mm, deg)"),
+    desired: str = typer.Option(
+        DESIRED_TEXT, "--desired", help="desired pose x,y,z,rx,ry,rz (mm, deg)"
+    ),
+    duration: float = typer.Option(30.0, "--duration", help="seconds (loop clock)"),
+    rate: float = typer.Option(30.0, "--rate", help="control rate (Hz)"),
+    speed: float = typer.Option(1.0, "--speed", help="loop clock, K times real time"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="compute commands, send nothing"),
+    intrinsics: str = typer.Option("d415-640x480", "--intrinsics", help="camera preset"),
+    target: str = typer.Option("pin", "--target", help="target name or JSON file"),
+    profile: str = typer.Option("clean", "--profile", help="sim camera: clean or realistic"),
+    gains: str = typer.Option(None, "--gains", help=GAINS_HELP),
+    interaction: str = typer.Option(None, "--interaction", help="current, desired or mean L"),
+    plane: str = typer.Option(None, "--plane", help="plane of L: desired or dnn (estimated)"),
+    moments: str = typer.Option("coverage", "--moments", help=MOMENTS_HELP),
+    command: str = typer.Option("joint", "--command", help="UDP: joint, cartesian or pose"),
+    framed: bool = typer.Option(False, "--framed", help="UDP: framed datagrams (seq, CRC32)"),
+    state: str = typer.Option("q,qd", "--state", help="UDP state layout: q, q,qd or t,q,qd"),
+    local: str = typer.Option("127.0.0.1:0", "--local", help="UDP: HOST:PORT states arrive on"),
+    state_timeout: float = typer.Option(0.5, "--state-timeout", help="UDP: s without a state"),
+    connect_timeout: float = typer.Option(2.0, "--connect-timeout", help="UDP: first state (s)"),
+    stall_timeout: float = typer.Option(0.5, "--stall-timeout", help="s without a new frame"),
+    max_invalid: int = typer.Option(0, "--max-invalid", help="invalid frames tolerated"),
+    stop_converged: float = typer.Option(
+        None, "--stop-converged", help="stop once within 1 cm, 3 deg for this many s"
+    ),
+    preview: bool = typer.Option(False, "--preview", help="show frames (needs a display)"),
+    quiet: bool = typer.Option(False, "--quiet", help="no status line"),
+    fps: int = typer.Option(30, "--fps", help="camera frame rate (Hz)"),
+    exposure: int = typer.Option(156, "--exposure", help="RealSense exposure (100 us units)"),
+    white_balance: float = typer.Option(4600.0, "--white-balance", help="RealSense WB (K)"),
+    out: Path = typer.Option(None, "--out", help="folder for log.csv, timing.csv, summary.json"),
+    as_json: bool = typer.Option(False, "--json", help="print the summary as one JSON object"),
+) -> None:
+    """Servo live: camera frames in, robot commands out, in real time (thesis 3.3).
+
+    A status line on stderr shows the loop rate, the median latency of each stage (capture,
+    features, control, send, frame to datagram, ms) and the feature error. Ctrl-C, target
+    loss, a stalled or failing camera or a robot fault stop the robot (zero velocity sent).
+    --json prints the `servo sim` summary object, plus "live": rate, latencies, link counters.
+    """
+    from momentvs.experiments.live import LiveOptions, run_live, write_live_outputs
+
+    try:
+        if pose is not None and initial is not None:
+            raise InputError("give at most one of --initial and --pose")
+        init = None
+        if pose is not None:
+            init = pose_key(pose)
+        elif initial is not None:
+            init = parse_numbers(initial, "--initial", 6)
+        if max_invalid < 0 or not stall_timeout > 0:
+            raise InputError("need --stall-timeout > 0 and --max-invalid >= 0")
+        opts = LiveOptions(
+            camera=camera, robot=robot, method=method, initial=init,
+            desired=parse_numbers(desired, "--desired", 6), duration_s=duration, rate_hz=rate,
+            speed=speed, dry_run=dry_run, intrinsics=intrinsics, target=target, profile=profile,
+            **gains_fields(gains), plane=plane, moments=moments,
+            interaction=interaction, command=command, framed=framed, state=state, local=local,
+            stall_timeout_s=stall_timeout, max_invalid_frames=max_invalid,
+            state_timeout_s=state_timeout, connect_timeout_s=connect_timeout,
+            stop_converged_s=stop_converged, preview=preview, status=not quiet, fps=fps,
+            exposure=exposure, white_balance=white_balance, label=method,
+        )  # fmt: skip
+        res = run_live(opts)
+        files = write_live_outputs(res, out) if out is not None else []
+    except InputError as exc:
+        _fail(exc)
+    s = res["summary"]
+    if as_json:
+        sys.stdout.write(json.dumps(s) + "\n")
+        return
+    lat = s["live"]["latency_ms"]["frame_to_datagram"]
+    typer.echo(
+        f"{s['method']} live ({camera} -> {robot}{', dry run' if dry_run else ''}): "
+        + ("converged" if s["converged"] else "did not converge")
+        + f"; stop: {s['stop_reason']} ({s['stop_detail']}); {s['iterations']} iterations"
+        + ("" if lat is None else f"; frame->datagram median {lat['median']:.2f} ms")
+    )
+    typer.echo("final error: " + ", ".join(f"{k} {v:+.3f}" for k, v in s["final_error"].items()))
+    for f in files:
+        typer.echo(f"wrote {f}")

@@ -1,0 +1,77 @@
+"""``momentvs robot-server``: the simulated Denso controller behind UDP (thesis 3.3.3).
+
+The command only; the server is :class:`momentvs.io.robot_server.RobotServer`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import typer
+
+from momentvs.cli.common import fail, parse_numbers
+from momentvs.errors import InputError
+from momentvs.io.robot_server import RobotServer, describe, initial_joints, stderr_log
+from momentvs.io.udp import LOOPBACK
+
+__all__ = ["robot_server_command"]
+
+
+def robot_server_command(
+    listen: str = typer.Option(f"{LOOPBACK}:5005", "--listen", help="HOST:PORT to bind"),
+    reply: str = typer.Option(None, "--reply", help="HOST:PORT for states (default: sender)"),
+    speed: float = typer.Option(1.0, "--speed", help="simulated clock, K times real time"),
+    duration: float = typer.Option(None, "--duration", help="wall seconds (default: Ctrl-C)"),
+    command: str = typer.Option("joint", "--command", help="joint, cartesian or pose"),
+    framed: bool = typer.Option(False, "--framed", help="framed datagrams (seq, stamp, CRC32)"),
+    state: str = typer.Option("q,qd", "--state", help="state layout: q, q,qd or t,q,qd"),
+    watchdog: float = typer.Option(0.25, "--watchdog", help="s without a command -> stop"),
+    state_rate: float = typer.Option(0.0, "--state-rate", help="also publish states (Hz)"),
+    pose_time: float = typer.Option(1 / 30, "--pose-time", help="pose commands: reach in (s)"),
+    pose: str = typer.Option(None, "--pose", help="start at Table 5.10 pose A..E"),
+    initial: str = typer.Option(None, "--initial", help="start at x,y,z,rx,ry,rz (mm, deg)"),
+    q0: str = typer.Option(None, "--q0", help="start at joints q1..q6 (deg)"),
+    quiet: bool = typer.Option(False, "--quiet", help="log nothing but errors"),
+    as_json: bool = typer.Option(False, "--json", help="print the final counters as JSON"),
+) -> None:
+    """Run the simulated Denso controller behind the UDP protocol (thesis 3.3.3).
+
+    Raw mode (default): each command is one datagram of 6 little-endian float64 (joint rates
+    rad/s, camera screw m/s rad/s, or pose m rad), each reply the joint state (--state). Bad
+    datagrams are counted and logged; the server keeps running until Ctrl-C or --duration.
+    """
+    from momentvs.robot import vp6242
+
+    try:
+        if duration is not None and not (duration > 0 and math.isfinite(duration)):
+            raise InputError(f"--duration must be > 0 s, got {duration}")
+        model = vp6242()
+        q_start = initial_joints(
+            model, pose, None if initial is None else parse_numbers(initial, "--initial", 6),
+            None if q0 is None else parse_numbers(q0, "--q0"),
+        )  # fmt: skip
+        server = RobotServer(
+            listen, reply, q0=q_start, model=model, command=command, framed=framed, state=state,
+            speed=speed, watchdog_s=watchdog, state_rate_hz=state_rate, pose_time_s=pose_time,
+            log=(lambda m: None) if quiet else None,
+        )  # fmt: skip
+    except InputError as exc:
+        fail(exc)
+    if not quiet:
+        stderr_log(describe(server))
+    try:
+        stats = server.serve(duration)
+    except KeyboardInterrupt:
+        stats = server.stats()
+    finally:
+        server.shutdown()
+    if as_json:
+        sys.stdout.write(json.dumps(stats) + "\n")
+    elif not quiet:
+        stderr_log(
+            f"stopped at t = {stats['t_s']:.3f} s: {stats['commands']} commands, "
+            f"{stats['rejected_total']} rejected {stats['rejected']}, "
+            f"{stats['watchdog_trips']} watchdog trips"
+        )

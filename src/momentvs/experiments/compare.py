@@ -1,0 +1,166 @@
+"""The comparison of thesis 5.6: methods x initial poses (Table 5.10), Tables 5.12-5.14.
+
+:func:`compare` runs every method from every pose (:func:`~.runs.run_sim`), writes each run's
+outputs, a trajectory figure per pose and a Markdown report (:func:`markdown_report`) whose
+tables (:func:`comparison_tables`) put the thesis' measured Liu figure beside ours.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import asdict, replace
+from pathlib import Path
+
+from momentvs.errors import InputError
+from momentvs.experiments.methods import check_method
+from momentvs.experiments.runs import ERR_KEYS, RunResult, SimConfig, run_sim, write_run_outputs
+from momentvs.geometry import pose_from_thesis
+from momentvs.servo.metrics import DOF_NAMES
+from momentvs.setup.lab import POSES_MM_DEG
+
+__all__ = ["compare", "comparison_tables", "fmt_number", "markdown_report"]
+
+
+def compare(
+    methods,
+    poses,
+    base: SimConfig,
+    out=None,
+    tables=None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Run every method from every initial pose; tables, figures and a Markdown report.
+
+    Returns ``{"runs": {pose: {method: summary}}, "tables": {pose: rows}, "report": path}``;
+    a run that cannot start (unreachable pose) has ``{"error": ...}`` as its summary.
+    """
+    methods = list(methods)
+    poses = list(poses)
+    for m in methods:
+        check_method(m)
+    for p in poses:
+        if p not in POSES_MM_DEG:
+            raise InputError(f"unknown pose {p!r}; known: {', '.join(POSES_MM_DEG)}")
+    runs: dict[str, dict] = {}
+    logs: dict[str, dict[str, RunResult]] = {}
+    for p in poses:
+        runs[p], logs[p] = {}, {}
+        for m in methods:
+            cfg = replace(base, method=m, initial=POSES_MM_DEG[p], label=f"{m} {p}")
+            try:
+                res = run_sim(cfg)
+            except InputError as exc:
+                runs[p][m] = {"method": m, "error": str(exc)}
+            else:
+                runs[p][m], logs[p][m] = res.summary, res
+                if out is not None:
+                    write_run_outputs(res, Path(out) / f"{p}_{m}", prefix="")
+            if progress is not None:
+                progress(f"{m} {p}")
+    result = {"runs": runs, "tables": comparison_tables(runs, tables), "config": asdict(base)}
+    if out is not None:
+        from momentvs.viz import plots
+
+        out = Path(out)
+        for p in poses:
+            pos = {m: r.log.positions for m, r in logs[p].items()}
+            if pos:
+                goal = pose_from_thesis(*base.desired)[:3, 3]
+                plots.plot_trajectory(out / f"trajectory_{p}.png", pos, goal, f"Initial pose {p}")
+        report = out / "report.md"
+        report.write_text(markdown_report(result, methods, poses))
+        (out / "compare.json").write_text(json.dumps(result, indent=1) + "\n")
+        result["report"] = str(report)
+    return result
+
+
+def comparison_tables(runs: dict, tables: dict | None) -> dict:
+    """Rows ``(data, dof, stat, {method: value}, thesis Liu value or None)`` per pose."""
+    out = {}
+    for p, by_method in runs.items():
+        rows = []
+        for data in ("pose_error", "velocity"):
+            for dof in DOF_NAMES:
+                for j, stat in enumerate(("rms", "max", "std")):
+                    vals = {
+                        m: s["metrics"][data][dof][stat]
+                        for m, s in by_method.items()
+                        if "metrics" in s
+                    }
+                    thesis = None
+                    if tables is not None and p in tables:
+                        thesis = tables[p].get(data, {}).get(dof, {}).get("Liu", [None] * 3)[j]
+                    rows.append(
+                        {"data": data, "dof": dof, "stat": stat, "ours": vals, "thesis_liu": thesis}
+                    )
+        out[p] = rows
+    return out
+
+
+def fmt_number(x) -> str:
+    """A table cell: 3 decimals, small values in scientific notation, None as n/a."""
+    if x is None:
+        return "n/a"
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    return f"{x:.3f}" if abs(x) >= 0.01 or x == 0 else f"{x:.2e}"
+
+
+def markdown_report(result: dict, methods, poses) -> str:
+    """The comparison as Markdown: convergence, then one Table 5.12-5.14-shaped table a pose."""
+    base = result["config"]
+    lines = [
+        "# Servo comparison (thesis 5.6, Tables 5.12-5.14)",
+        "",
+        f"Robot `{base['robot']}`, frames `{base['frames']}`, profile `{base['profile']}`, "
+        f"{base['duration_s']:g} s at {base['rate_hz']:g} Hz, camera `{base['camera']}`, "
+        f"target `{base['target']}`. Pose error = desired - current (mm, deg); velocity = "
+        "commanded camera screw (mm/s, rad/s). *Thesis Liu* is the thesis' measured Liu "
+        "figure (its Denso, its frames); ours are simulated.",
+        "",
+        "## Convergence (within 1 cm and 3 deg at the end)",
+        "",
+        "| pose | " + " | ".join(methods) + " |",
+        "|---|" + "---|" * len(methods),
+    ]
+    for p in poses:
+        cells = []
+        for m in methods:
+            s = result["runs"][p][m]
+            if "error" in s:
+                cells.append("not run: " + s["error"].split(";")[0])
+                continue
+            ttc = s["time_to_converge_s"]
+            fe = s["final_error"]
+            et = max(abs(fe[k]) for k in ERR_KEYS[:3])
+            er = max(abs(fe[k]) for k in ERR_KEYS[3:])
+            state = f"yes, {ttc:.1f} s" if s["converged"] else "no"
+            stop = "" if s["stop_reason"] == "duration" else f", stopped: {s['stop_reason']}"
+            cells.append(f"{state} (final {et:.1f} mm, {er:.2f} deg{stop})")
+        lines.append(f"| {p} | " + " | ".join(cells) + " |")
+    lines.append("")
+    for p in poses:
+        lines += [
+            f"## Initial pose {p} {POSES_MM_DEG[p]}",
+            "",
+            f"![trajectory](trajectory_{p}.png)",
+            "",
+        ]
+        head = "| data | dof | stat | " + " | ".join(methods) + " | thesis Liu |"
+        lines += [head, "|---|---|---|" + "---|" * (len(methods) + 1)]
+        for r in result["tables"][p]:
+            vals = " | ".join(fmt_number(r["ours"].get(m)) for m in methods)
+            thesis = fmt_number(r["thesis_liu"])
+            lines.append(f"| {r['data']} | {r['dof']} | {r['stat']} | {vals} | {thesis} |")
+        lines.append("")
+        for m in methods:
+            if "error" not in result["runs"][p][m]:
+                d = f"{p}_{m}"
+                lines.append(
+                    f"{m}: ![pose error]({d}/pose_error.png) "
+                    f"![normalized velocity]({d}/normalized_velocity.png)"
+                )
+        lines.append("")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,190 @@
+"""``servo live`` assembled from its options (thesis 3.3): camera frames in, robot commands out.
+
+:func:`run_live` resolves the method (:mod:`.methods`, tuned gains included), opens the robot
+(:func:`make_robot`: the simulated Denso, RoboDK or a controller over UDP,
+:mod:`momentvs.io`) and the camera (:func:`momentvs.io.cameras.open_camera`), measures the
+reference from a rendered desired view and runs the loop with the live runtime
+(:class:`momentvs.servo.live.LiveRunner`: pacing, timing, Ctrl-C, safe stop).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from momentvs.errors import InputError
+from momentvs.experiments.methods import feature_set, plane_mode, template
+from momentvs.experiments.runs import SimConfig, summarize, with_tuned
+from momentvs.geometry import pose_from_thesis, pose_to_thesis
+from momentvs.servo.adapters import SimDensoAdapter
+from momentvs.servo.build import LawSettings, desired_reference, joints_at, make_law
+from momentvs.servo.live import DryRobot, LiveRunner
+from momentvs.setup.lab import DESIRED_MM_DEG, POSES_MM_DEG
+
+__all__ = ["LiveOptions", "make_robot", "run_live", "write_live_outputs"]
+
+
+@dataclass
+class LiveOptions:
+    """Options of ``momentvs servo live`` (SI except the mm/deg pose arguments).
+
+    ``camera``: realsense, opencv:N, frames:PATH or sim; ``robot``: udp://HOST:PORT, sim or
+    robodk; ``initial`` (mm, deg) None starts where the robot is (sim: pose A); ``speed`` runs
+    the loop clock K times faster than real time.
+    """
+
+    camera: str = "sim"
+    robot: str = "sim"
+    method: str = "liu"
+    initial: tuple[float, ...] | None = None
+    desired: tuple[float, ...] = DESIRED_MM_DEG
+    duration_s: float = 30.0
+    rate_hz: float = 30.0
+    speed: float = 1.0
+    dry_run: bool = False
+    intrinsics: str = "d415-640x480"
+    target: str = "pin"
+    profile: str = "clean"
+    seed: int = 0
+    gains: tuple[float, ...] | None = None
+    tuned: bool = False  # gains, interaction, plane from the shipped tuned-gains file
+    interaction: str | None = None
+    plane: str | None = None  # desired or dnn (None: the set's default)
+    moments: str = "coverage"  # the pipeline's step 6: coverage or binary (thesis)
+    max_linear: float = 0.1
+    max_angular: float = 0.5
+    command: str = "joint"
+    framed: bool = False
+    state: str = "q,qd"
+    local: str = "127.0.0.1:0"
+    stall_timeout_s: float = 0.5
+    max_invalid_frames: int = 0
+    connect_timeout_s: float = 2.0
+    state_timeout_s: float = 0.5
+    stop_converged_s: float | None = None
+    preview: bool = False
+    status: bool = True
+    fps: int = 30
+    exposure: int = 156
+    white_balance: float = 4600.0
+    label: str = ""
+
+
+def make_robot(opts: LiveOptions, clock, model):
+    """``(adapter, link or None, q_start or None)`` of ``opts.robot`` (sim, robodk,
+    udp://HOST:PORT); ``q_start`` the joints of ``opts.initial`` (sim: pose A by default)."""
+    spec = opts.robot.strip()
+    q_start = None
+    if opts.initial is not None or spec == "sim":
+        q_start = joints_at(model, opts.initial if opts.initial is not None else POSES_MM_DEG["A"])
+    if spec == "sim":
+        robot = SimDensoAdapter(model, q_start)
+        return (DryRobot(robot, clock) if opts.dry_run else robot), None, None
+    if spec == "robodk":
+        from momentvs.io.robodk import RoboDKRobot
+
+        robot = RoboDKRobot(model=model)
+        if q_start is not None:
+            raise InputError("--pose/--initial with --robot robodk: place the robot in RoboDK")
+        return (DryRobot(robot, clock) if opts.dry_run else robot), None, None
+    if spec.startswith("udp://"):
+        from momentvs.io.udp_robot import UDPRobot
+
+        robot = UDPRobot(spec, local=opts.local, model=model, command=opts.command,
+                         framed=opts.framed, state=opts.state, clock=clock,
+                         state_timeout_s=opts.state_timeout_s, dry_run=opts.dry_run)  # fmt: skip
+        return robot, robot.link, q_start
+    raise InputError(f"unknown --robot {spec!r}; known: udp://HOST:PORT, sim, robodk")
+
+
+def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
+    """Run ``servo live``; returns ``{"summary", "log", "timing", "link"}``.
+
+    ``source_factory(robot, intrinsics, clock)`` replaces the ``--camera`` source (tests);
+    ``on_ready(pacer)`` is called before the loop starts. The loop stops safely (zero
+    velocity) on Ctrl-C, target loss, a stalled or failing camera, a robot fault, or the end.
+    """
+    from momentvs.camera import camera_preset
+    from momentvs.io.cameras import GuardedSource, open_camera
+    from momentvs.io.udp import SimClock
+    from momentvs.robot import vp6242
+    from momentvs.sim.targets import load_target
+    from momentvs.vision.pipeline import ImagePipeline, PipelineConfig
+
+    init = opts.initial or POSES_MM_DEG["A"]
+    cfg = SimConfig(method=opts.method, initial=init, desired=opts.desired,
+                    duration_s=opts.duration_s, rate_hz=opts.rate_hz, camera=opts.intrinsics,
+                    target=opts.target, profile=opts.profile, frames="render",
+                    gains=opts.gains, seed=opts.seed, max_linear=opts.max_linear,
+                    max_angular=opts.max_angular, interaction=opts.interaction,
+                    plane=opts.plane, tuned=opts.tuned, moments=opts.moments)  # fmt: skip
+    cfg.check()
+    if cfg.tuned:
+        cfg = with_tuned(cfg)
+    if not (opts.speed > 0 and math.isfinite(opts.speed)):
+        raise InputError(f"--speed must be a positive number, got {opts.speed}")
+    if plane_mode(opts.method, cfg.plane) == "true":
+        raise InputError("--plane true needs the simulator's exact plane; live runs take "
+                         "desired or dnn")  # fmt: skip
+    if "points" in template(opts.method).needs and opts.camera != "sim" and source_factory is None:
+        raise InputError(f"{opts.method} needs the target's outline points, which only "
+                         "--camera sim gives")  # fmt: skip
+    target = load_target(opts.target)
+    fs = feature_set(opts.method, cfg.plane, object_points=target.outline_points())
+    clock = SimClock(opts.speed)
+    model = vp6242()
+    K0 = camera_preset(opts.intrinsics)
+    robot, link, q_start = make_robot(opts, clock, model)
+    with LiveRunner(robot, clock, link=link, status=opts.status, preview=opts.preview) as runner:
+        if link is not None:
+            robot.connect(opts.connect_timeout_s)
+            if q_start is not None:
+                if opts.dry_run:
+                    raise InputError("a dry run sends nothing, so it cannot move the robot to "
+                                     "--pose/--initial; leave them out")  # fmt: skip
+                print("moving the robot to the initial pose ...", file=sys.stderr, flush=True)
+                robot.move_to(q_start, rate_hz=opts.rate_hz)
+        if source_factory is not None:
+            raw = source_factory(robot, K0, clock)
+        else:
+            raw = open_camera(opts.camera, robot=robot, intrinsics=K0, clock=clock,
+                              target=target, profile=opts.profile, seed=opts.seed, fps=opts.fps,
+                              exposure=opts.exposure, white_balance=opts.white_balance)  # fmt: skip
+        K = getattr(raw, "intrinsics", None) or K0
+        runner.source = GuardedSource(raw, K)
+        Td = pose_from_thesis(*opts.desired)
+        ref = desired_reference(fs, Td, target, K, rendered=True, profile=cfg.profile,
+                                seed=cfg.seed, moments=cfg.moments)  # fmt: skip
+        law = make_law(fs, LawSettings(cfg.gains, cfg.interaction, opts.max_linear,
+                                       opts.max_angular))  # fmt: skip
+        pipe = ImagePipeline(PipelineConfig.for_target(target, moments=cfg.moments), K)
+        converged = None if opts.stop_converged_s is None else (10.0, 3.0, opts.stop_converged_s)
+        log = runner.run(
+            fs, ref, law, pipe, duration_s=opts.duration_s, rate_hz=opts.rate_hz,
+            stall_timeout_s=opts.stall_timeout_s, max_invalid_frames=opts.max_invalid_frames,
+            T_desired=Td, stop_on_converged=converged, on_ready=on_ready,
+            # a fresh state after the set-up (its age would read as a fault)
+            reconnect=None if link is None else lambda: robot.connect(opts.connect_timeout_s),
+        )  # fmt: skip
+    initial = opts.initial or tuple(float(x) for x in pose_to_thesis(log.T_world_cam[0]))
+    summary = summarize(log, replace(cfg, initial=initial, robot=opts.robot,
+                                     frames=opts.camera, label=opts.label))  # fmt: skip
+    stop = runner.stop_override()
+    if stop is not None:
+        summary["stop_reason"], summary["stop_detail"] = stop[0].value, stop[1]
+    summary["live"] = {"camera": opts.camera, "speed": opts.speed, "dry_run": opts.dry_run,
+                       **runner.report(log)}  # fmt: skip
+    return {"summary": summary, "log": log, "timing": runner.timing, "link": link}
+
+
+def write_live_outputs(res: dict, out) -> list[Path]:
+    """``log.csv``, ``timing.csv`` and ``summary.json`` of a :func:`run_live` result."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = [res["log"].to_csv(out / "log.csv"), res["timing"].to_csv(out / "timing.csv")]
+    p = out / "summary.json"
+    p.write_text(json.dumps(res["summary"], indent=1) + "\n")
+    return files + [p]

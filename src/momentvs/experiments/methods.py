@@ -1,0 +1,189 @@
+"""Servo methods by name: ``--method`` and ``--plane`` resolved into a built feature set.
+
+The servo layer (:mod:`momentvs.servo`) knows the sets but no trained model. Here, above both
+it and :mod:`momentvs.learn`, a method name becomes a :class:`~momentvs.servo.interface.
+FeatureSet` with what it needs handed in:
+
+* ``liu``, ``tahri``, ``chaumette``: :data:`momentvs.servo.feature_sets.MOMENT_SETS` with the
+  plane of :func:`plane_provider`;
+* ``pbvs``: :class:`~momentvs.servo.pose_sets.PBVSFeatureSet` on the target's outline;
+* ``dnn``: :class:`~momentvs.servo.pose_sets.LearnedPoseFeatureSet` with :class:`DNNPoseEstimator`
+  (the network of thesis ch. 5, :func:`momentvs.learn.dnn.model.load_model`);
+* ``function``: :class:`~momentvs.servo.moment_sets.FunctionFeatureSet` with the two trained
+  function features of thesis ch. 4 (:func:`momentvs.learn.function.io.load_model`).
+
+Planes (A, B, C) of L (:data:`PLANES`): ``desired`` (the desired view's), ``dnn`` (each view's,
+from the DNN's pose estimate, what a real camera allows) or ``true`` (the simulator's, an
+oracle to judge a set apart from its plane estimate). Models are loaded on first use and
+cached per folder.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from momentvs.errors import InputError
+from momentvs.moments import Moments
+from momentvs.servo.feature_sets import DNN_GAINS, LIU_GAINS, MOMENT_SETS
+from momentvs.servo.interface import FeatureSet, PlaneProvider
+from momentvs.servo.moment_sets import DESIRED_PLANE, TRUE_PLANE, FunctionFeatureSet, PosePlane
+from momentvs.servo.pose_sets import LearnedPoseFeatureSet, PBVSFeatureSet, thesis_pose_matrix
+
+__all__ = [
+    "DEFAULT_PLANES",
+    "DNN_REFERENCE_FRAMES",
+    "METHODS",
+    "PLANES",
+    "DNNPoseEstimator",
+    "check_method",
+    "dnn_plane",
+    "feature_set",
+    "plane_mode",
+    "plane_provider",
+    "template",
+]
+
+#: The methods of ``--method``, in the order the CLI lists them.
+METHODS: tuple[str, ...] = ("liu", "tahri", "chaumette", "pbvs", "dnn", "function")
+#: Where the plane (A, B, C) of the interaction matrices comes from: the desired pose for
+#: every view, the DNN's pose estimate of each view (what a real camera allows), or the
+#: simulator's exact plane (an oracle, to judge a feature set apart from its plane estimate).
+PLANES: tuple[str, ...] = ("desired", "dnn", "true")
+#: Each method's plane when none is asked for; "pose": a pose set, which has none. chaumette
+#: estimates it (as it must on hardware), see :mod:`momentvs.servo.feature_sets`.
+DEFAULT_PLANES = {"liu": "desired", "tahri": "desired", "chaumette": "dnn", "pbvs": "pose",
+                  "dnn": "pose", "function": "desired"}  # fmt: skip
+#: Rendered frames of the desired view whose DNN poses are averaged into s* (1 s at 30 Hz).
+DNN_REFERENCE_FRAMES = 30
+
+_FUNCTION_FEATURES = ("xg", "yg", "a", "fx", "fy", "alpha")
+_DNN_DESCRIPTION = "thesis ch. 5: pose from a DNN on moments (shipped model), PBVS error"
+_FUNCTION_DESCRIPTION = ("thesis ch. 4: trained F = A/B for rx, ry (SimConfig.function_models), "
+                         "Liu's xg, yg, a, alpha")  # fmt: skip
+_DNN_CACHE: dict = {}
+_FUNCTION_CACHE: dict = {}
+
+
+class DNNPoseEstimator:
+    """The DNN of thesis ch. 5 as a :class:`~momentvs.servo.interface.PoseEstimator`.
+
+    ``pose(moments)`` is the camera pose ``world <- camera`` [m] the network predicts from one
+    view's moments (eqs. 5.1-5.3; its (mm, deg) output as a transform). ``model_path`` None:
+    the shipped model; loaded on first use, cached per folder.
+    """
+
+    def __init__(self, model_path=None):
+        self.model_path = None if model_path is None else str(model_path)
+
+    def model(self):
+        """The :class:`~momentvs.learn.dnn.model.DNNModel`."""
+        if self.model_path not in _DNN_CACHE:
+            from momentvs.learn.dnn.model import load_model
+
+            _DNN_CACHE[self.model_path] = load_model(self.model_path)
+        return _DNN_CACHE[self.model_path]
+
+    def pose(self, moments: Moments) -> np.ndarray:
+        """Predicted ``T_world_cam`` (4, 4) of one view."""
+        if not isinstance(moments, Moments) or moments.batch_shape != ():
+            raise InputError("a feature set needs the Moments of one view (no batch axis)")
+        p = self.model().predict_moments(moments)
+        if not np.all(np.isfinite(p)):
+            raise InputError("the DNN's pose is not finite (degenerate moments)")
+        return thesis_pose_matrix(p.tolist())
+
+
+def _function_model(path):
+    key = str(path)
+    if key not in _FUNCTION_CACHE:
+        from momentvs.learn.function.io import load_model
+
+        _FUNCTION_CACHE[key] = load_model(path)[0]
+    return _FUNCTION_CACHE[key]
+
+
+def dnn_plane(model_path=None, T_world_target=None) -> PosePlane:
+    """The plane of each view from the DNN's pose estimate (``--plane dnn``).
+
+    Measured on 500 exact views drawn from the data-set distribution
+    (:class:`momentvs.datasets.sampler.PoseSampler`) with the shipped model and the target on
+    the table: the plane's normal is off by 0.29 deg median (95 %: 0.73 deg) and its depth on
+    the optical axis by 0.75 mm median (95 %: 2.6 mm). Outside the distribution the network
+    was trained on (e.g. rotations about the optical axis beyond +-45 deg) the estimate is
+    meaningless.
+    """
+    return PosePlane(DNNPoseEstimator(model_path), T_world_target, name="dnn")
+
+
+def check_method(name: str) -> None:
+    """InputError unless ``name`` is one of :data:`METHODS`."""
+    if name not in METHODS:
+        raise InputError(f"unknown method {name!r}; known: {', '.join(METHODS)}")
+
+
+def template(name: str) -> FeatureSet:
+    """The set of method ``name`` with its defaults, for what it says of itself (features,
+    gains, interaction); no model is loaded, and pbvs and function cannot measure."""
+    check_method(name)
+    if name == "pbvs":
+        return PBVSFeatureSet()
+    if name == "dnn":
+        return _dnn_set(None)
+    if name == "function":
+        return FunctionFeatureSet("function", _FUNCTION_FEATURES, LIU_GAINS,
+                                  description=_FUNCTION_DESCRIPTION)  # fmt: skip
+    return MOMENT_SETS[name]
+
+
+def plane_mode(name: str, plane: str | None = None) -> str:
+    """The plane (:data:`PLANES`) method ``name`` runs with: ``plane``, or its default
+    (:data:`DEFAULT_PLANES`; "pose" for a pose set)."""
+    check_method(name)
+    return plane if plane is not None else DEFAULT_PLANES[name]
+
+
+def plane_provider(mode: str) -> PlaneProvider:
+    """The :class:`~momentvs.servo.interface.PlaneProvider` of a plane mode (:data:`PLANES`)."""
+    if mode == "desired":
+        return DESIRED_PLANE
+    if mode == "true":
+        return TRUE_PLANE
+    if mode == "dnn":
+        return dnn_plane()
+    raise InputError(f"unknown plane {mode!r}; known: {', '.join(PLANES)}")
+
+
+def _dnn_set(model_path) -> LearnedPoseFeatureSet:
+    return LearnedPoseFeatureSet("dnn", DNN_GAINS, DNNPoseEstimator(model_path),
+                                 reference_views=DNN_REFERENCE_FRAMES,
+                                 description=_DNN_DESCRIPTION)  # fmt: skip
+
+
+def feature_set(name: str, plane: str | None = None, *, object_points=None, dnn_model=None,
+                function_models=None) -> FeatureSet:  # fmt: skip
+    """The built feature set of method ``name`` for one run.
+
+    Parameters
+    ----------
+    name : one of :data:`METHODS`
+    plane : one of :data:`PLANES`, or None for the method's default (pose sets have none)
+    object_points : (V, 3), the target's outline in its frame (pbvs)
+    dnn_model : a DNN model folder (dnn; None: the shipped model)
+    function_models : (DIR_X, DIR_Y) of ``momentvs train function`` (function; required)
+    """
+    mode = plane_mode(name, plane)
+    if name == "pbvs":
+        return PBVSFeatureSet(object_points)
+    if name == "dnn":
+        return _dnn_set(dnn_model)
+    provider = plane_provider(mode)
+    if name == "function":
+        if function_models is None:
+            raise InputError(
+                "method 'function' needs trained models: --function-models DIR_X,DIR_Y "
+                "(SimConfig.function_models) from `momentvs train function --axis x|y`"
+            )
+        models = tuple(_function_model(p) for p in function_models)
+        return FunctionFeatureSet("function", _FUNCTION_FEATURES, LIU_GAINS, plane=provider,
+                                  description=_FUNCTION_DESCRIPTION, models=models)  # fmt: skip
+    return MOMENT_SETS[name].with_plane(provider)

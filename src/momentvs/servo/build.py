@@ -1,0 +1,188 @@
+"""The one composition root of the servo loop: every loop (sim, compare, tune, live) is built
+here, from parts already built.
+
+* :func:`build_loop`: a :class:`~.loop.ServoLoop` from a feature set, its reference, the law
+  (or :class:`LawSettings`), a robot adapter, a frame source and an image pipeline;
+* :func:`desired_reference`: s*, L* of the desired view, measured the way the run measures
+  (exact moments, or rendered frames through the pipeline);
+* :func:`joints_at`: the arm's joints at a camera pose, or the one "unreachable" InputError;
+* :func:`simulated_loop`: the simulator's parts (free camera or Denso, exact or rendered
+  frames) put together with the above.
+
+Which feature set (and for learned sets, which models) is decided above this layer
+(:mod:`momentvs.experiments.methods`) and handed in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from momentvs.errors import InputError
+from momentvs.geometry import pose_from_thesis
+from momentvs.servo.adapters import (
+    ExactFrameSource,
+    FreeCameraAdapter,
+    RenderFrameSource,
+    SimDensoAdapter,
+)
+from momentvs.servo.interface import FeatureSet, Reference, View
+from momentvs.servo.law import IBVSLaw
+from momentvs.servo.loop import RobotAdapter, ServoLoop
+
+__all__ = [
+    "LawSettings",
+    "build_loop",
+    "desired_reference",
+    "desired_views",
+    "joints_at",
+    "make_law",
+    "settings_of",
+    "sim_frames",
+    "sim_robot",
+    "simulated_loop",
+]
+
+
+@dataclass(frozen=True)
+class LawSettings:
+    """How to build the :class:`~.law.IBVSLaw` of a set (eq. 2.7).
+
+    ``gains`` None: the set's defaults; one value: for every feature. ``interaction`` None:
+    the set's default. Velocity limits in m/s and rad/s.
+    """
+
+    gains: tuple[float, ...] | None = None
+    interaction: str | None = None
+    max_linear: float = 0.1
+    max_angular: float = 0.5
+
+
+def make_law(fs: FeatureSet, settings: LawSettings) -> IBVSLaw:
+    """The law of ``fs`` with ``settings`` (angles of ``fs`` wrapped)."""
+    gains = fs.gains if settings.gains is None else tuple(settings.gains)
+    if len(gains) == 1:
+        gains = gains * len(fs.features)
+    return IBVSLaw(gains, settings.interaction or fs.interaction, angles=fs.angles,
+                   max_linear=settings.max_linear, max_angular=settings.max_angular)  # fmt: skip
+
+
+def settings_of(loop: ServoLoop) -> dict:
+    """``{"gains", "interaction", "plane"}`` a loop runs with (``servo sim --json``)."""
+    return {
+        "gains": [float(g) for g in loop.law.gains],
+        "interaction": loop.law.interaction,
+        "plane": loop.feature_set.plane_name,
+    }
+
+
+def joints_at(model, pose_mm_deg, hint: str = "") -> np.ndarray:
+    """Joints [rad] of ``model`` with the camera at ``pose_mm_deg`` (x, y, z mm, rx, ry, rz
+    deg), within the joint limits; else the one InputError naming the pose (and ``hint``)."""
+    from momentvs.robot import solve_ik
+
+    pose = tuple(float(v) for v in pose_mm_deg)
+    ik = solve_ik(model, pose_from_thesis(*pose))
+    if not ik.reachable:
+        raise InputError(
+            f"initial pose {tuple(round(v, 2) for v in pose)} (mm, deg) is unreachable by the "
+            f"Denso within its joint limits (best residual {ik.error_m * 1e3:.3g} mm)"
+            + (f"; {hint}" if hint else "")
+        )
+    return ik.q
+
+
+def sim_robot(robot: str, initial_mm_deg, seed: int = 0, hint: str = "") -> RobotAdapter:
+    """The simulator's ``"free"`` camera or ``"denso"`` arm (at the IK of the pose)."""
+    if robot == "free":
+        return FreeCameraAdapter(pose_from_thesis(*initial_mm_deg))
+    if robot != "denso":
+        raise InputError(f"unknown robot {robot!r}; known: denso, free")
+    from momentvs.robot import vp6242
+
+    model = vp6242()
+    return SimDensoAdapter(model, joints_at(model, initial_mm_deg, hint), seed=seed)
+
+
+def sim_frames(robot, target, intrinsics, *, rendered: bool, profile: str = "clean",
+               seed: int = 0, moments: str = "coverage"):  # fmt: skip
+    """``(source, pipeline)``: exact moments at the robot's pose (no pipeline), or frames
+    rendered there with the pipeline that measures them."""
+    if not rendered:
+        return ExactFrameSource(robot, target, intrinsics), None
+    from momentvs.sim.render import Renderer
+    from momentvs.vision.pipeline import ImagePipeline, PipelineConfig
+
+    source = RenderFrameSource(robot, Renderer(target, intrinsics, profile, seed=seed))
+    pipe = ImagePipeline(PipelineConfig.for_target(target, moments=moments), intrinsics)
+    return source, pipe
+
+
+def desired_views(fs: FeatureSet, T_desired, target, intrinsics, *, rendered: bool,
+                  profile: str = "clean", seed: int = 0,
+                  moments: str = "coverage") -> list[View]:  # fmt: skip
+    """The views of the desired pose ``fs.reference`` wants (``fs.reference_views``).
+
+    Each carries the true target pose and plane; a set that needs no measured view gets that
+    alone. Exact views are noise-free, so one is enough. Rendered views are rendered in the
+    run's scene: the renderer's seed fixes the scene (the realistic profile's lighting
+    direction, noise tiles), so the reference uses the run's seed. With another seed the
+    desired view was lit from another side than the run, a systematic feature offset: the DNN
+    then settled 0.6 mm and 0.12 deg from the goal (0.004 mm, 0.01 deg with one scene).
+    """
+    from momentvs.sim.truth import camera_from_target, exact_moments
+
+    T_ct = camera_from_target(T_desired)
+    if fs.reference_views == 0:
+        return [View(T_cam_target=T_ct)]
+    truth = exact_moments(T_ct, target)
+    if not rendered:
+        return [View(truth.moments, truth.plane, T_cam_target=T_ct)]
+    from momentvs.sim.render import Renderer
+    from momentvs.vision.pipeline import ImagePipeline, PipelineConfig
+
+    renderer = Renderer(target, intrinsics, profile, seed=seed)
+    pipe = ImagePipeline(PipelineConfig.for_target(target, moments=moments), intrinsics)
+    views = []
+    for _ in range(fs.reference_views):
+        res = pipe.process(renderer.render(T_ct))
+        if not res.valid:
+            raise InputError(f"the desired view is not a valid frame ({res.reason.value})")
+        views.append(View(res.moments, truth.plane, T_cam_target=T_ct))
+    return views
+
+
+def desired_reference(fs: FeatureSet, T_desired, target, intrinsics, **kw) -> Reference:
+    """``fs.reference`` of :func:`desired_views` (same keywords)."""
+    return fs.reference(desired_views(fs, T_desired, target, intrinsics, **kw))
+
+
+def build_loop(fs: FeatureSet, reference: Reference, law, robot: RobotAdapter, source,
+               pipeline=None, **options) -> ServoLoop:  # fmt: skip
+    """The :class:`~.loop.ServoLoop` of these parts; ``law`` an IBVSLaw (or a wrapper of
+    one) or :class:`LawSettings`; ``options`` the loop's keywords (rate_hz, T_desired, ...)."""
+    if isinstance(law, LawSettings):
+        law = make_law(fs, law)
+    return ServoLoop(source, fs, reference, law, robot, pipeline, **options)
+
+
+def simulated_loop(fs: FeatureSet, law: LawSettings, *, initial_mm_deg, desired_mm_deg,
+                   robot: str = "denso", rendered: bool = True, target="pin",
+                   intrinsics="d415-640x480", profile: str = "clean", seed: int = 0,
+                   moments: str = "coverage", rate_hz: float = 30.0,
+                   unreachable_hint: str = "") -> tuple[ServoLoop, dict]:  # fmt: skip
+    """A simulated run's loop, and ``{"intrinsics", "reference", "target"}`` it was built
+    from: the reference of the desired view, the robot at the initial pose, its frames."""
+    from momentvs.camera import camera_preset
+    from momentvs.sim.targets import load_target
+
+    target = load_target(target)
+    K = camera_preset(intrinsics) if isinstance(intrinsics, str) else intrinsics
+    Td = pose_from_thesis(*desired_mm_deg)
+    scene = dict(profile=profile, seed=seed, moments=moments)
+    ref = desired_reference(fs, Td, target, K, rendered=rendered, **scene)
+    adapter = sim_robot(robot, initial_mm_deg, seed, unreachable_hint)
+    source, pipe = sim_frames(adapter, target, K, rendered=rendered, **scene)
+    loop = build_loop(fs, ref, law, adapter, source, pipe, rate_hz=rate_hz, T_desired=Td)
+    return loop, {"intrinsics": K, "reference": ref, "target": target}
