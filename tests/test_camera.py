@@ -66,3 +66,16 @@ def test_visibility():
         visible(pts, Intrinsics(1.0, 1.0, 0.0, 0.0))
     with pytest.raises(InputError, match="behind"):
         project(pts)
+
+
+def test_resolve_intrinsics_takes_presets_and_instances_and_refuses_others():
+    from momentvs.camera import resolve_intrinsics
+
+    K = camera_preset("d415-640x480")
+    assert resolve_intrinsics("d415-640x480") == K and resolve_intrinsics(K) is K
+    bare = Intrinsics(600.0, 600.0, 320.0, 240.0)
+    assert resolve_intrinsics(bare) is bare
+    with pytest.raises(InputError, match="width and height"):
+        resolve_intrinsics(bare, need_size=True)
+    with pytest.raises(InputError, match="Intrinsics instance or a camera preset"):
+        resolve_intrinsics((600, 600, 320, 240))

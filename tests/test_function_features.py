@@ -12,7 +12,6 @@ typer = pytest.importorskip("typer")
 from typer.testing import CliRunner  # noqa: E402
 
 from momentvs import compute_features, polygon_moments  # noqa: E402
-from momentvs.cli.function import evaluate_function_command, train_function_command  # noqa: E402
 from momentvs.datasets.generate import generate  # noqa: E402
 from momentvs.datasets.store import load_dataset  # noqa: E402
 from momentvs.errors import InputError  # noqa: E402
@@ -467,12 +466,8 @@ def test_bad_inputs_raise_input_error_with_a_clear_message(small_sets, tmp_path)
 
 
 def test_cli_train_and_evaluate_json(small_sets, tmp_path):
-    app = typer.Typer()
-    train_app, eval_app = typer.Typer(), typer.Typer()
-    train_app.command("function")(train_function_command)
-    eval_app.command("function")(evaluate_function_command)
-    app.add_typer(train_app, name="train")
-    app.add_typer(eval_app, name="evaluate")
+    from momentvs.cli import app
+
     runner = CliRunner()
     out = tmp_path / "model"
     args = ["--data", str(small_sets["train"]), "--val", str(small_sets["val"]), "--out", str(out)]

@@ -69,6 +69,18 @@ def camera_preset(name: str) -> Intrinsics:
         raise InputError(f"unknown camera preset {name!r}; known presets: {known}") from None
 
 
+def resolve_intrinsics(intrinsics, need_size: bool = False) -> Intrinsics:
+    """An :class:`Intrinsics` from itself or a preset name; ``need_size``: it must carry the
+    image's width and height (a renderer's camera)."""
+    if isinstance(intrinsics, str):
+        return camera_preset(intrinsics)
+    if not isinstance(intrinsics, Intrinsics):
+        raise InputError("intrinsics must be an Intrinsics instance or a camera preset name")
+    if need_size and (intrinsics.width is None or intrinsics.height is None):
+        raise InputError("rendering needs intrinsics with width and height")
+    return intrinsics
+
+
 def parse_intrinsics(text: str) -> Intrinsics:
     """Parse ``"fx,fy,cx,cy"`` into :class:`Intrinsics`."""
     parts = [p.strip() for p in str(text).split(",")]

@@ -36,7 +36,9 @@ __all__ = [
     "pose_from_thesis",
     "pose_to_matrix",
     "pose_to_thesis",
+    "rotation_log",
     "rotation_screw_matrix",
+    "rotation_vector_transform",
     "rotx",
     "roty",
     "rotz",
@@ -302,9 +304,6 @@ def look_at(eye, target, up=(0.0, 1.0, 0.0), fallback=(0.0, 0.0, 1.0)) -> np.nda
     return T
 
 
-__all__ += ["rotation_log"]
-
-
 def rotation_log(R) -> np.ndarray:
     """theta-u ``(3,)`` of a rotation matrix, the inverse of :func:`so3_exp` (theta in [0, pi]).
 
@@ -332,9 +331,6 @@ def rotation_log(R) -> np.ndarray:
         u = u / np.linalg.norm(u)
         return th * (-u if u @ w < 0 else u)
     return th / (2.0 * np.sin(th)) * w
-
-
-__all__ += ["rotation_vector_transform"]
 
 
 def rotation_vector_transform(rx: float, ry: float, rz: float, t) -> np.ndarray:

@@ -22,7 +22,18 @@ _HELP_ERRORS = tuple(  # "no arguments: show the help" is not an error
 
 __all__ = [
     "CliGroup",
+    "camera_option",
+    "check_output_dir",
     "check_output_file",
+    "desired_option",
+    "gains_option",
+    "initial_option",
+    "interaction_option",
+    "method_option",
+    "moments_option",
+    "plane_option",
+    "profile_option",
+    "target_option",
     "seed_option",
     "fail",
     "name_list",
@@ -124,6 +135,25 @@ def check_output_file(path, what: str, suffixes: tuple[str, ...] = ()) -> None:
         raise InputError(f"{what}: output folder is not writable: {folder}")
 
 
+def check_output_dir(path, what: str = "--out") -> None:
+    """Make an output folder before a run (so a run is never lost to a folder that cannot be
+    made or written), or refuse it on one line."""
+    import os
+    from pathlib import Path
+
+    if path is None:
+        return
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise InputError(f"{what} names a file, expected a folder: {p}")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{what}: cannot make the folder {p} ({exc.strerror or exc})") from None
+    if not os.access(p, os.W_OK):
+        raise InputError(f"{what}: the folder is not writable: {p}")
+
+
 def name_list(text: str | None) -> tuple[str, ...] | None:
     """``a, b,c`` -> ``("a", "b", "c")`` (empty names dropped); None stays None."""
     if text is None:
@@ -135,3 +165,61 @@ def seed_option(default: int | None = 0, help: str = "Seed of the random numbers
     """The ``--seed`` option of every command: a non-negative integer (numpy's SeedSequence
     takes no negative seed; a negative one is refused on one line)."""
     return typer.Option(default, "--seed", min=0, help=help)
+
+
+# Options shared by several commands (servo sim, compare, servo live, tune gains)
+
+METHODS_HELP = "liu, tahri, chaumette, pbvs, dnn or function"
+MOMENTS_HELP = "image moments: coverage (sub-pixel, from edge colours) or binary (thesis mask)"
+GAINS_HELP = "one gain or one per feature (1/s), or 'tuned' (momentvs tune gains, shipped)"
+PLANE_HELP = "plane of L: desired, dnn (estimated from the moments) or true (simulator)"
+
+
+def method_option(default: str = "liu"):
+    return typer.Option(default, "--method", help=METHODS_HELP)
+
+
+def initial_option(help: str = "x,y,z,rx,ry,rz (mm, deg)"):
+    return typer.Option(None, "--initial", parser=numbers("--initial", 6), help=help)
+
+
+def desired_option():
+    from momentvs.setup.lab import DESIRED_MM_DEG
+
+    text = ",".join(f"{v:g}" for v in DESIRED_MM_DEG)  # 307.5,0,300,180,0,0
+    return typer.Option(
+        text,
+        "--desired",
+        parser=numbers("--desired", 6),
+        help="desired pose x,y,z,rx,ry,rz (mm, deg)",
+    )
+
+
+def camera_option(flag: str = "--camera"):
+    return typer.Option("d415-640x480", flag, help="camera preset")
+
+
+def target_option():
+    return typer.Option("pin", "--target", help="target name or JSON file")
+
+
+def profile_option(help: str = "clean or realistic frames"):
+    return typer.Option("clean", "--profile", help=help)
+
+
+def moments_option():
+    return typer.Option("coverage", "--moments", help=MOMENTS_HELP)
+
+
+def gains_option():
+    return typer.Option(None, "--gains", help=GAINS_HELP)
+
+
+def interaction_option():
+    return typer.Option(
+        None, "--interaction", help="current, desired or mean L (default: the set's)"
+    )
+
+
+def plane_option(help: str = PLANE_HELP + " (default: the set's)"):
+    return typer.Option(None, "--plane", help=help)

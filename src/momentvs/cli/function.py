@@ -13,9 +13,6 @@ from pathlib import Path
 
 import typer
 
-from momentvs.cli.common import fail as _fail
-from momentvs.errors import InputError
-
 __all__ = ["evaluate_function_command", "train_function_command"]
 
 
@@ -47,55 +44,52 @@ def train_function_command(
     Writes OUT/weights.npz, OUT/config.json, OUT/history.json and OUT/cost_curve.png
     (Figs. 4.4-4.5); the kept model is the one with the least validation cost.
     """
-    try:
-        import torch
+    import torch
 
-        from momentvs.datasets.store import load_dataset
-        from momentvs.learn.function.config import TrainConfig
-        from momentvs.learn.function.evaluate import plot_cost_curves
-        from momentvs.learn.function.io import save_model
-        from momentvs.learn.function.train import prepare, train
+    from momentvs.datasets.store import load_dataset
+    from momentvs.learn.function.config import TrainConfig
+    from momentvs.learn.function.evaluate import plot_cost_curves
+    from momentvs.learn.function.io import save_model
+    from momentvs.learn.function.train import prepare, train
 
-        torch.set_num_threads(1)
-        cfg = TrainConfig(
-            axis=axis,
-            cost=cost,
-            epochs=epochs,
-            learning_rate=lr,
-            batch_size=batch_size or None,
-            structure_literature=_literature(literature),
-            signed_powers=signed_powers,
-            init=init,
-            init_from=str(init_from) if init_from else None,
-            seed=seed,
-        )
-        cfg.check()
-        n = max_samples or None
-        tr = prepare(load_dataset(data), n)
-        va = prepare(load_dataset(val), n) if val is not None else None
-        every = max(1, epochs // 20)
+    torch.set_num_threads(1)
+    cfg = TrainConfig(
+        axis=axis,
+        cost=cost,
+        epochs=epochs,
+        learning_rate=lr,
+        batch_size=batch_size or None,
+        structure_literature=_literature(literature),
+        signed_powers=signed_powers,
+        init=init,
+        init_from=str(init_from) if init_from else None,
+        seed=seed,
+    )
+    cfg.check()
+    n = max_samples or None
+    tr = prepare(load_dataset(data), n)
+    va = prepare(load_dataset(val), n) if val is not None else None
+    every = max(1, epochs // 20)
 
-        def progress(epoch, row):
-            if not quiet and (epoch % every == 0 or epoch == 1 or epoch == epochs):
-                typer.echo(
-                    f"epoch {epoch}/{epochs}: train {row['train_cost']:.6g}  "
-                    f"val {row['val_cost']:.6g}  mse {row['val_mse']:.4g}  "
-                    f"diff {row['val_difference_penalty']:.4g}  "
-                    f"corr {row['val_correlation_penalty']:.4g}  lr {row['lr']:.2g}",
-                    err=True,
-                )
+    def progress(epoch, row):
+        if not quiet and (epoch % every == 0 or epoch == 1 or epoch == epochs):
+            typer.echo(
+                f"epoch {epoch}/{epochs}: train {row['train_cost']:.6g}  "
+                f"val {row['val_cost']:.6g}  mse {row['val_mse']:.4g}  "
+                f"diff {row['val_difference_penalty']:.4g}  "
+                f"corr {row['val_correlation_penalty']:.4g}  lr {row['lr']:.2g}",
+                err=True,
+            )
 
-        res = train(tr, va, cfg, progress)
-        save_model(
-            out, res, extra={"data": str(data), "val": str(val) if val else None, "n_train": tr.n}
-        )
-        plot_cost_curves(
-            res.history,
-            Path(out) / "cost_curve.png",
-            f"R_{axis} cost function {'I' * cost if cost < 3 else 'III'}",
-        )
-    except InputError as exc:
-        _fail(str(exc))
+    res = train(tr, va, cfg, progress)
+    save_model(
+        out, res, extra={"data": str(data), "val": str(val) if val else None, "n_train": tr.n}
+    )
+    plot_cost_curves(
+        res.history,
+        Path(out) / "cost_curve.png",
+        f"R_{axis} cost function {'I' * cost if cost < 3 else 'III'}",
+    )
     typer.echo(
         f"wrote {out}: {res.model.n_parameters} parameters, best epoch {res.best_epoch} "
         f"(validation cost {res.best_val_cost:.6g}), {res.seconds:.1f} s"
@@ -127,21 +121,18 @@ def evaluate_function_command(
     --json prints {"n_parameters", "axis", "cost_function", "function": {"cost", "mse",
     "difference_penalty", "correlation_penalty", "mae"}, "liu": {same keys}}.
     """
-    try:
-        import torch
+    import torch
 
-        from momentvs.datasets.store import load_dataset
-        from momentvs.learn.function.evaluate import cost_table
-        from momentvs.learn.function.io import load_model
-        from momentvs.learn.function.train import prepare
+    from momentvs.datasets.store import load_dataset
+    from momentvs.learn.function.evaluate import cost_table
+    from momentvs.learn.function.io import load_model
+    from momentvs.learn.function.train import prepare
 
-        torch.set_num_threads(1)
-        model, meta = load_model(model_dir)
-        table = cost_table(model, meta, prepare(load_dataset(data), max_samples or None))
-        if figures is not None:
-            table["figures"] = write_figures(model, meta, figures)
-    except InputError as exc:
-        _fail(str(exc))
+    torch.set_num_threads(1)
+    model, meta = load_model(model_dir)
+    table = cost_table(model, meta, prepare(load_dataset(data), max_samples or None))
+    if figures is not None:
+        table["figures"] = write_figures(model, meta, figures)
     if as_json:
         keep = ("n_parameters", "axis", "cost_function", "function", "liu")
         typer.echo(json.dumps({k: table[k] for k in keep}))

@@ -13,16 +13,20 @@ from pathlib import Path
 
 import typer
 
-from momentvs.cli.common import fail as _fail
-from momentvs.cli.common import parse_numbers
-from momentvs.cli.servo import (
-    DESIRED_TEXT,
-    GAINS_HELP,
-    METHOD_HELP,
-    MOMENTS_HELP,
-    gains_fields,
-    pose_key,
+from momentvs.cli.common import (
+    camera_option,
+    check_output_dir,
+    desired_option,
+    gains_option,
+    initial_option,
+    interaction_option,
+    method_option,
+    moments_option,
+    plane_option,
+    profile_option,
+    target_option,
 )
+from momentvs.cli.servo import gains_fields, pose_key
 from momentvs.errors import InputError
 
 __all__ = ["live_command"]
@@ -31,23 +35,21 @@ __all__ = ["live_command"]
 def live_command(
     camera: str = typer.Option("sim", "--camera", help="realsense, opencv:N, frames:PATH or sim"),
     robot: str = typer.Option("sim", "--robot", help="udp://HOST:PORT, sim or robodk"),
-    method: str = typer.Option("liu", "--method", help=METHOD_HELP),
+    method: str = method_option(),
     pose: str = typer.Option(None, "--pose", help="start at Table 5.10 pose A..E"),
-    initial: str = typer.Option(None, "--initial", help="start at x,y,z,rx,ry,rz (mm, deg)"),
-    desired: str = typer.Option(
-        DESIRED_TEXT, "--desired", help="desired pose x,y,z,rx,ry,rz (mm, deg)"
-    ),
+    initial: str = initial_option("start at x,y,z,rx,ry,rz (mm, deg)"),
+    desired: str = desired_option(),
     duration: float = typer.Option(30.0, "--duration", help="seconds (loop clock)"),
     rate: float = typer.Option(30.0, "--rate", help="control rate (Hz)"),
     speed: float = typer.Option(1.0, "--speed", help="loop clock, K times real time"),
     dry_run: bool = typer.Option(False, "--dry-run", help="compute commands, send nothing"),
-    intrinsics: str = typer.Option("d415-640x480", "--intrinsics", help="camera preset"),
-    target: str = typer.Option("pin", "--target", help="target name or JSON file"),
-    profile: str = typer.Option("clean", "--profile", help="sim camera: clean or realistic"),
-    gains: str = typer.Option(None, "--gains", help=GAINS_HELP),
-    interaction: str = typer.Option(None, "--interaction", help="current, desired or mean L"),
-    plane: str = typer.Option(None, "--plane", help="plane of L: desired or dnn (estimated)"),
-    moments: str = typer.Option("coverage", "--moments", help=MOMENTS_HELP),
+    intrinsics: str = camera_option("--intrinsics"),
+    target: str = target_option(),
+    profile: str = profile_option("sim camera: clean or realistic"),
+    gains: str = gains_option(),
+    interaction: str = interaction_option(),
+    plane: str = plane_option("plane of L: desired or dnn (estimated; default: the set's)"),
+    moments: str = moments_option(),
     command: str = typer.Option("joint", "--command", help="UDP: joint, cartesian or pose"),
     framed: bool = typer.Option(False, "--framed", help="UDP: framed datagrams (seq, CRC32)"),
     state: str = typer.Option("q,qd", "--state", help="UDP state layout: q, q,qd or t,q,qd"),
@@ -76,31 +78,29 @@ def live_command(
     """
     from momentvs.experiments.live import LiveOptions, run_live, write_live_outputs
 
-    try:
-        if pose is not None and initial is not None:
-            raise InputError("give at most one of --initial and --pose")
-        init = None
-        if pose is not None:
-            init = pose_key(pose)
-        elif initial is not None:
-            init = parse_numbers(initial, "--initial", 6)
-        if max_invalid < 0 or not stall_timeout > 0:
-            raise InputError("need --stall-timeout > 0 and --max-invalid >= 0")
-        opts = LiveOptions(
-            camera=camera, robot=robot, method=method, initial=init,
-            desired=parse_numbers(desired, "--desired", 6), duration_s=duration, rate_hz=rate,
-            speed=speed, dry_run=dry_run, intrinsics=intrinsics, target=target, profile=profile,
-            **gains_fields(gains), plane=plane, moments=moments,
-            interaction=interaction, command=command, framed=framed, state=state, local=local,
-            stall_timeout_s=stall_timeout, max_invalid_frames=max_invalid,
-            state_timeout_s=state_timeout, connect_timeout_s=connect_timeout,
-            stop_converged_s=stop_converged, preview=preview, status=not quiet, fps=fps,
-            exposure=exposure, white_balance=white_balance, label=method,
-        )  # fmt: skip
-        res = run_live(opts)
-        files = write_live_outputs(res, out) if out is not None else []
-    except InputError as exc:
-        _fail(exc)
+    if pose is not None and initial is not None:
+        raise InputError("give at most one of --initial and --pose")
+    init = None
+    if pose is not None:
+        init = pose_key(pose)
+    elif initial is not None:
+        init = tuple(initial)
+    if max_invalid < 0 or not stall_timeout > 0:
+        raise InputError("need --stall-timeout > 0 and --max-invalid >= 0")
+    check_output_dir(out)
+    opts = LiveOptions(
+        camera=camera, robot=robot, method=method, initial=init,
+        desired=tuple(desired), duration_s=duration, rate_hz=rate,
+        speed=speed, dry_run=dry_run, intrinsics=intrinsics, target=target, profile=profile,
+        **gains_fields(gains), plane=plane, moments=moments,
+        interaction=interaction, command=command, framed=framed, state=state, local=local,
+        stall_timeout_s=stall_timeout, max_invalid_frames=max_invalid,
+        state_timeout_s=state_timeout, connect_timeout_s=connect_timeout,
+        stop_converged_s=stop_converged, preview=preview, status=not quiet, fps=fps,
+        exposure=exposure, white_balance=white_balance, label=method,
+    )  # fmt: skip
+    res = run_live(opts)
+    files = write_live_outputs(res, out) if out is not None else []
     s = res["summary"]
     if as_json:
         sys.stdout.write(json.dumps(s) + "\n")

@@ -11,7 +11,7 @@ import sys
 
 import typer
 
-from momentvs.cli.common import fail, parse_numbers
+from momentvs.cli.common import parse_numbers
 from momentvs.errors import InputError
 from momentvs.io.robot_server import RobotServer, describe, initial_joints, stderr_log
 from momentvs.io.udp import LOOPBACK
@@ -44,21 +44,18 @@ def robot_server_command(
     """
     from momentvs.robot import vp6242
 
-    try:
-        if duration is not None and not (duration > 0 and math.isfinite(duration)):
-            raise InputError(f"--duration must be > 0 s, got {duration}")
-        model = vp6242()
-        q_start = initial_joints(
-            model, pose, None if initial is None else parse_numbers(initial, "--initial", 6),
-            None if q0 is None else parse_numbers(q0, "--q0"),
-        )  # fmt: skip
-        server = RobotServer(
-            listen, reply, q0=q_start, model=model, command=command, framed=framed, state=state,
-            speed=speed, watchdog_s=watchdog, state_rate_hz=state_rate, pose_time_s=pose_time,
-            log=(lambda m: None) if quiet else None,
-        )  # fmt: skip
-    except InputError as exc:
-        fail(exc)
+    if duration is not None and not (duration > 0 and math.isfinite(duration)):
+        raise InputError(f"--duration must be > 0 s, got {duration}")
+    model = vp6242()
+    q_start = initial_joints(
+        model, pose, None if initial is None else parse_numbers(initial, "--initial", 6),
+        None if q0 is None else parse_numbers(q0, "--q0"),
+    )  # fmt: skip
+    server = RobotServer(
+        listen, reply, q0=q_start, model=model, command=command, framed=framed, state=state,
+        speed=speed, watchdog_s=watchdog, state_rate_hz=state_rate, pose_time_s=pose_time,
+        log=(lambda m: None) if quiet else None,
+    )  # fmt: skip
     if not quiet:
         stderr_log(describe(server))
     try:

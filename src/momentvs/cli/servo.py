@@ -14,12 +14,29 @@ from pathlib import Path
 
 import typer
 
-from momentvs.cli.common import fail as _fail
-from momentvs.cli.common import name_list, parse_numbers, sub_app
+from momentvs.cli.common import (
+    METHODS_HELP,
+    camera_option,
+    check_output_dir,
+    check_output_file,
+    desired_option,
+    gains_option,
+    initial_option,
+    interaction_option,
+    method_option,
+    moments_option,
+    name_list,
+    parse_numbers,
+    plane_option,
+    profile_option,
+    seed_option,
+    sub_app,
+    target_option,
+)
 from momentvs.errors import InputError
-from momentvs.setup.lab import DESIRED_MM_DEG, POSES_MM_DEG
+from momentvs.setup.lab import POSES_MM_DEG
 
-__all__ = ["DESIRED_TEXT", "compare_command", "gains_fields", "pose_key", "servo_app", "tune_app"]
+__all__ = ["compare_command", "gains_fields", "pose_key", "servo_app", "tune_app"]
 
 servo_app = sub_app("Servo the simulated arm or free camera with a feature set (thesis 5.6).")
 tune_app = sub_app("Tune controller gains on simulated runs.")
@@ -60,12 +77,6 @@ def gains_fields(text: str | None) -> dict:
     return {"gains": parse_numbers(text, "--gains")}
 
 
-DESIRED_TEXT = ",".join(f"{v:g}" for v in DESIRED_MM_DEG)  # 307.5,0,300,180,0,0
-GAINS_HELP = "one gain or one per feature (1/s), or 'tuned' (momentvs tune gains, shipped)"
-_PLANE_HELP = "plane of L: desired, dnn (estimated from the moments) or true (simulator)"
-MOMENTS_HELP = "image moments: coverage (sub-pixel, from edge colours) or binary (thesis mask)"
-
-
 def _base_config(**kw):
     from momentvs.experiments.runs import SimConfig
 
@@ -99,33 +110,28 @@ def _progress(total: int, label: str, quiet: bool = False):
     return prog, advance
 
 
-METHOD_HELP = "liu, tahri, chaumette, pbvs, dnn or function"
 _FRAMES_HELP = "render: RGB frames through the image pipeline; exact: exact moments, no pixels"
 
 
 @servo_app.command("sim")
 def sim_command(
-    method: str = typer.Option("liu", "--method", help=METHOD_HELP),
-    initial: str = typer.Option(None, "--initial", help="x,y,z,rx,ry,rz (mm, deg)"),
+    method: str = method_option(),
+    initial: str = initial_option(),
     pose: str = typer.Option(None, "--pose", help="Table 5.10 initial pose A..E"),
-    desired: str = typer.Option(
-        DESIRED_TEXT, "--desired", help="desired pose x,y,z,rx,ry,rz (mm, deg)"
-    ),
+    desired: str = desired_option(),
     duration: float = typer.Option(100.0, "--duration", help="seconds"),
     rate: float = typer.Option(30.0, "--rate", help="control rate (Hz)"),
-    camera: str = typer.Option("d415-640x480", "--camera", help="camera preset"),
-    target: str = typer.Option("pin", "--target", help="target name or JSON file"),
-    profile: str = typer.Option("clean", "--profile", help="clean or realistic frames"),
+    camera: str = camera_option(),
+    target: str = target_option(),
+    profile: str = profile_option(),
     robot: str = typer.Option("denso", "--robot", help="denso (simulated arm) or free camera"),
     frames: str = typer.Option("render", "--frames", help=_FRAMES_HELP),
     exact: bool = typer.Option(False, "--exact", help="same as --frames exact"),
-    gains: str = typer.Option(None, "--gains", help=GAINS_HELP),
-    seed: int = typer.Option(0, "--seed", help="seed of the realistic profile"),
-    interaction: str = typer.Option(
-        None, "--interaction", help="current, desired or mean L (default: the set's)"
-    ),
-    plane: str = typer.Option(None, "--plane", help=_PLANE_HELP),
-    moments: str = typer.Option("coverage", "--moments", help=MOMENTS_HELP),
+    gains: str = gains_option(),
+    seed: int = seed_option(0, "seed of the realistic profile (>= 0)"),
+    interaction: str = interaction_option(),
+    plane: str = plane_option(),
+    moments: str = moments_option(),
     function_models: str = typer.Option(
         None, "--function-models", help="method function: DIR_X,DIR_Y of `train function`"
     ),
@@ -141,24 +147,22 @@ def sim_command(
     """
     from momentvs.experiments.runs import run_sim, write_run_outputs
 
-    try:
-        if (initial is None) == (pose is None):
-            raise InputError("give exactly one of --initial x,y,z,rx,ry,rz or --pose A..E")
-        if pose is not None:
-            init, label = pose_key(pose), f"{method} {pose.strip().upper()}"
-        else:
-            init, label = parse_numbers(initial, "--initial", 6), method
-        cfg = _base_config(
-            method=method, initial=tuple(init), desired=parse_numbers(desired, "--desired", 6),
-            duration_s=duration, rate_hz=rate, camera=camera, target=target, profile=profile,
-            robot=robot, frames="exact" if exact else frames,
-            gains=gains, seed=seed, label=label, interaction=interaction, plane=plane,
-            moments=moments, function_models=_model_dirs(function_models),
-        )  # fmt: skip
-        res = run_sim(cfg)
-        files = write_run_outputs(res, out) if out is not None else []
-    except InputError as exc:
-        _fail(exc)
+    if (initial is None) == (pose is None):
+        raise InputError("give exactly one of --initial x,y,z,rx,ry,rz or --pose A..E")
+    if pose is not None:
+        init, label = pose_key(pose), f"{method} {pose.strip().upper()}"
+    else:
+        init, label = initial, method
+    check_output_dir(out)
+    cfg = _base_config(
+        method=method, initial=tuple(init), desired=tuple(desired),
+        duration_s=duration, rate_hz=rate, camera=camera, target=target, profile=profile,
+        robot=robot, frames="exact" if exact else frames,
+        gains=gains, seed=seed, label=label, interaction=interaction, plane=plane,
+        moments=moments, function_models=_model_dirs(function_models),
+    )  # fmt: skip
+    res = run_sim(cfg)
+    files = write_run_outputs(res, out) if out is not None else []
     s = res.summary
     if as_json:
         sys.stdout.write(json.dumps(s) + "\n")
@@ -213,24 +217,22 @@ def _print_compare(result: dict, methods, poses) -> None:
 
 
 def compare_command(
-    methods: str = typer.Option("liu,tahri,chaumette,pbvs", "--methods", help=METHOD_HELP),
+    methods: str = typer.Option("liu,tahri,chaumette,pbvs", "--methods", help=METHODS_HELP),
     poses: str = typer.Option("A,B,C,D,E", "--poses", help="Table 5.10 poses"),
     out: Path = typer.Option(None, "--out", help="folder for figures and report.md"),
     random: int = typer.Option(0, "--random", help="Monte-Carlo: N random initial poses"),
-    seed: int = typer.Option(0, "--seed", help="seed of the random poses"),
+    seed: int = seed_option(0, "seed of the random poses (>= 0)"),
     duration: float = typer.Option(100.0, "--duration", help="seconds per run"),
     rate: float = typer.Option(30.0, "--rate", help="control rate (Hz)"),
-    camera: str = typer.Option("d415-640x480", "--camera", help="camera preset"),
-    target: str = typer.Option("pin", "--target", help="target name or JSON file"),
-    profile: str = typer.Option("clean", "--profile", help="clean or realistic frames"),
+    camera: str = camera_option(),
+    target: str = target_option(),
+    profile: str = profile_option(),
     robot: str = typer.Option("denso", "--robot", help="denso or free"),
     frames: str = typer.Option("render", "--frames", help=_FRAMES_HELP),
     exact: bool = typer.Option(False, "--exact", help="same as --frames exact"),
-    interaction: str = typer.Option(
-        None, "--interaction", help="current, desired or mean L (default: each set's)"
-    ),
-    plane: str = typer.Option(None, "--plane", help=_PLANE_HELP + " (default: each set's)"),
-    moments: str = typer.Option("coverage", "--moments", help=MOMENTS_HELP),
+    interaction: str = interaction_option(),
+    plane: str = plane_option(),
+    moments: str = moments_option(),
     gains: str = typer.Option(
         "default", "--gains", help="default (each set's) or tuned (momentvs tune gains, shipped)"
     ),
@@ -251,37 +253,35 @@ def compare_command(
     from momentvs.experiments.montecarlo import monte_carlo, monte_carlo_markdown
     from momentvs.setup.reference import servo_metrics
 
-    try:
-        ms = _names(methods, "--methods")
-        ps = [p.upper() for p in _names(poses, "--poses")]
-        if random < 0:
-            raise InputError(f"--random must be >= 0, got {random}")
-        if gains not in ("default", "tuned"):
-            raise InputError(f"--gains must be default or tuned, got {gains!r}")
-        base = _base_config(
-            method=ms[0], duration_s=duration, rate_hz=rate, camera=camera, target=target,
-            profile=profile, robot=robot, frames="exact" if exact else frames,
-            interaction=interaction, plane=plane, tuned=gains == "tuned", moments=moments,
-        )  # fmt: skip
-        for m in ms:
-            check_method(m)
-        for p in ps:
-            if p not in POSES_MM_DEG:
-                raise InputError(f"unknown pose {p!r}; known: {', '.join(POSES_MM_DEG)}")
-        th = servo_metrics(tables)
-        total = len(ms) * (random if random else len(ps))
-        prog, advance = _progress(total, "monte-carlo" if random else "compare")
-        with prog:
-            if random:
-                result = monte_carlo(ms, random, seed, base, progress=advance)
-            else:
-                result = compare(ms, ps, base, out, th, progress=advance)
-        if random and out is not None:
-            out.mkdir(parents=True, exist_ok=True)
-            (out / "monte_carlo.json").write_text(json.dumps(result, indent=1) + "\n")
-            (out / "report.md").write_text(monte_carlo_markdown(result))
-    except InputError as exc:
-        _fail(exc)
+    ms = _names(methods, "--methods")
+    ps = [p.upper() for p in _names(poses, "--poses")]
+    if random < 0:
+        raise InputError(f"--random must be >= 0, got {random}")
+    if gains not in ("default", "tuned"):
+        raise InputError(f"--gains must be default or tuned, got {gains!r}")
+    check_output_dir(out)
+    base = _base_config(
+        method=ms[0], duration_s=duration, rate_hz=rate, camera=camera, target=target,
+        profile=profile, robot=robot, frames="exact" if exact else frames,
+        interaction=interaction, plane=plane, tuned=gains == "tuned", moments=moments,
+    )  # fmt: skip
+    for m in ms:
+        check_method(m)
+    for p in ps:
+        if p not in POSES_MM_DEG:
+            raise InputError(f"unknown pose {p!r}; known: {', '.join(POSES_MM_DEG)}")
+    th = servo_metrics(tables)
+    total = len(ms) * (random if random else len(ps))
+    prog, advance = _progress(total, "monte-carlo" if random else "compare")
+    with prog:
+        if random:
+            result = monte_carlo(ms, random, seed, base, progress=advance)
+        else:
+            result = compare(ms, ps, base, out, th, progress=advance)
+    if random and out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "monte_carlo.json").write_text(json.dumps(result, indent=1) + "\n")
+        (out / "report.md").write_text(monte_carlo_markdown(result))
     if as_json:
         sys.stdout.write(json.dumps(result) + "\n")
         return
@@ -295,22 +295,20 @@ def compare_command(
 
 @tune_app.command("gains")
 def tune_gains_command(
-    method: str = typer.Option("liu", "--method", help=METHOD_HELP),
+    method: str = method_option(),
     trials: int = typer.Option(30, "--trials", help="Optuna trials"),
     train: int = typer.Option(8, "--train", help="training poses (random, Table 3.2)"),
     test: int = typer.Option(8, "--test", help="held-out poses"),
-    seed: int = typer.Option(0, "--seed", help="seed of poses and sampler"),
+    seed: int = seed_option(0, "seed of poses and sampler (>= 0)"),
     duration: float = typer.Option(30.0, "--duration", help="seconds per run"),
     rate: float = typer.Option(30.0, "--rate", help="control rate (Hz)"),
     robot: str = typer.Option("free", "--robot", help="denso or free"),
     frames: str = typer.Option("exact", "--frames", help=_FRAMES_HELP),
-    profile: str = typer.Option("clean", "--profile", help="clean or realistic frames"),
+    profile: str = profile_option(),
     low: float = typer.Option(0.05, "--low", help="lowest gain (1/s)"),
     high: float = typer.Option(2.0, "--high", help="highest gain (1/s)"),
-    interaction: str = typer.Option(
-        None, "--interaction", help="current, desired or mean L (default: the set's)"
-    ),
-    plane: str = typer.Option(None, "--plane", help=_PLANE_HELP),
+    interaction: str = interaction_option(),
+    plane: str = plane_option(),
     out: Path = typer.Option(None, "--out", help="write tune.json here"),
     save_tuned: Path = typer.Option(
         None, "--save-tuned", help="merge the best gains into this tuned-gains JSON file"
@@ -326,21 +324,20 @@ def tune_gains_command(
     from momentvs.experiments.tuned import save_tuned as write_tuned
     from momentvs.experiments.tuning import tune_gains
 
-    try:
-        base = _base_config(
-            method=method, duration_s=duration, rate_hz=rate, robot=robot, frames=frames,
-            profile=profile, interaction=interaction, plane=plane,
-        )  # fmt: skip
-        prog, advance = _progress(trials, f"tune {method}")
-        with prog:
-            res = tune_gains(base, trials, train, test, seed, (low, high), progress=advance)
-        if out is not None:
-            out.mkdir(parents=True, exist_ok=True)
-            (out / "tune.json").write_text(json.dumps(res, indent=1) + "\n")
-        if save_tuned is not None:
-            write_tuned(res, save_tuned)
-    except InputError as exc:
-        _fail(exc)
+    check_output_dir(out)
+    check_output_file(save_tuned, "--save-tuned", (".json",))
+    base = _base_config(
+        method=method, duration_s=duration, rate_hz=rate, robot=robot, frames=frames,
+        profile=profile, interaction=interaction, plane=plane,
+    )  # fmt: skip
+    prog, advance = _progress(trials, f"tune {method}")
+    with prog:
+        res = tune_gains(base, trials, train, test, seed, (low, high), progress=advance)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "tune.json").write_text(json.dumps(res, indent=1) + "\n")
+    if save_tuned is not None:
+        write_tuned(res, save_tuned)
     if as_json:
         sys.stdout.write(json.dumps(res) + "\n")
         return

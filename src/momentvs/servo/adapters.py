@@ -18,7 +18,11 @@ import math
 
 import numpy as np
 
-from momentvs.camera import Intrinsics, camera_preset, plane_coefficients, visible
+from momentvs.camera import (
+    plane_coefficients,
+    resolve_intrinsics,
+    visible,
+)
 from momentvs.errors import InputError
 from momentvs.geometry import adjoint, invert
 from momentvs.moments import polygon_moments
@@ -143,10 +147,6 @@ class SimDensoAdapter:
 # Simulated frame sources
 
 
-def _resolve_intrinsics(intrinsics) -> Intrinsics:
-    return intrinsics if isinstance(intrinsics, Intrinsics) else camera_preset(intrinsics)
-
-
 def _outline_in_camera(robot, T_world_target, outline):
     """Robot state, camera <- target transform and the outline in the camera frame (None when
     any vertex is behind or within 1 mm of the camera plane)."""
@@ -178,7 +178,7 @@ class ExactFrameSource:
 
         self.robot = robot
         self.target = load_target(target)
-        self.intrinsics = _resolve_intrinsics(intrinsics)
+        self.intrinsics = resolve_intrinsics(intrinsics)
         self.T_world_target = TARGET_POSE if T_world_target is None else T_world_target
         self.margin = float(border_margin_px)
         self.order = int(order)

@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from momentvs.camera import Intrinsics, camera_preset
+from momentvs.camera import resolve_intrinsics
 from momentvs.compiled import lazy_kernel
 from momentvs.errors import InputError
 from momentvs.geometry import pose_from_thesis, rotation_vector_transform
@@ -59,16 +59,6 @@ _EYE4 = np.eye(4)
 _EYE4.flags.writeable = False
 _TARGET = TARGET_POSE.copy()  # a private copy: checked once, here
 _TARGET.flags.writeable = False
-
-
-def _resolve_intrinsics(intrinsics) -> Intrinsics:
-    if isinstance(intrinsics, Intrinsics):
-        if intrinsics.width is None or intrinsics.height is None:
-            raise InputError("rendering needs intrinsics with width and height")
-        return intrinsics
-    if isinstance(intrinsics, str):
-        return camera_preset(intrinsics)
-    raise InputError("intrinsics must be an Intrinsics instance or a preset name")
 
 
 _KERNELS: list = []
@@ -177,7 +167,7 @@ class Renderer:
         table_colour=DEFAULT_TABLE_COLOUR,
     ):
         self.target = resolve_target(target)
-        self.intrinsics = _resolve_intrinsics(intrinsics)
+        self.intrinsics = resolve_intrinsics(intrinsics, need_size=True)
         self.profile = _resolve_profile(profile)
         self.rng = np.random.default_rng(seed)
         self.table_colour = tuple(int(c) for c in table_colour)

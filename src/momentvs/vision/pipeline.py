@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from momentvs.camera import Intrinsics, camera_preset
+from momentvs.camera import Intrinsics, resolve_intrinsics
 from momentvs.compiled import lazy_kernel
 from momentvs.errors import InputError
 from momentvs.moments import Moments, coverage_moments, mask_moments
@@ -197,14 +197,6 @@ def _coverage_kernel():
     return lazy_kernel(_COVERAGE, "momentvs.vision.kernels", "coverage_block_moments")
 
 
-def _resolve_intrinsics(intrinsics) -> Intrinsics:
-    if isinstance(intrinsics, Intrinsics):
-        return intrinsics
-    if isinstance(intrinsics, str):
-        return camera_preset(intrinsics)
-    raise InputError("intrinsics must be an Intrinsics instance or a camera preset name")
-
-
 class ImagePipeline:
     """Segmentation -> erosion -> dilation -> grayscale -> threshold -> moments (thesis 3.1.5).
 
@@ -226,7 +218,7 @@ class ImagePipeline:
         self.config = PipelineConfig() if config is None else config
         if not isinstance(self.config, PipelineConfig):
             raise InputError("config must be a PipelineConfig")
-        self.intrinsics = _resolve_intrinsics(intrinsics)
+        self.intrinsics = resolve_intrinsics(intrinsics)
         k = self.config.kernel_size
         self._kernel = np.ones((k, k), np.uint8)
         self._pad = max(_PAD, k - 1)
