@@ -81,6 +81,7 @@ from momentvs.errors import InputError
 from momentvs.servo.interface import PlaneProvider
 from momentvs.servo.moment_sets import TRUE_PLANE, MomentFeatureSet
 from momentvs.servo.pose_sets import PBVSFeatureSet
+from momentvs.setup.reference import table
 
 __all__ = [
     "DNN_GAINS",
@@ -93,8 +94,9 @@ __all__ = [
     "get_feature_set",
 ]
 
+_T511 = table("table_5_11_gains")
 #: Table 5.11, Liu row, as printed: gains on [xg, yg, a, sx, sy, alpha] in the thesis' units.
-TABLE_5_11_LIU_GAINS: tuple[float, ...] = (0.9, 0.9, 150.0, 30.0, 60.0, 0.3)
+TABLE_5_11_LIU_GAINS: tuple[float, ...] = tuple(float(g) for g in _T511["Liu"]["gains"])
 #: Highest per-feature rate (1/s) used by default for a 30 Hz loop: g dt = 1/30 * 1 keeps
 #: the sampled error map e <- (1 - g dt) e well inside (0, 1) even where L changes fast.
 GAIN_CAP = 1.0
@@ -104,7 +106,7 @@ LIU_GAINS: tuple[float, ...] = tuple(
 )
 #: Table 5.11, DNN row, as printed: on (x, y, z mm, rx, ry, rz deg), read by the arm as mm/s
 #: per mm and rad/s per deg (see "Gains" above).
-TABLE_5_11_DNN_GAINS: tuple[float, ...] = (0.09, 0.09, 0.12, 0.003, 0.003, 0.003)
+TABLE_5_11_DNN_GAINS: tuple[float, ...] = tuple(float(g) for g in _T511["DNN"]["gains"])
 #: The same as rates (1/s): translation unchanged, rotation 0.003 rad/s per deg = 0.172 1/s.
 DNN_GAINS: tuple[float, ...] = (0.09, 0.09, 0.12) + (round(0.003 * 180.0 / np.pi, 4),) * 3
 
