@@ -6,7 +6,6 @@ import pytest
 from momentvs.errors import InputError
 from momentvs.geometry import pose_from_thesis, rotation_log, se3_exp, so3_exp
 from momentvs.servo.feature_sets import (
-    GAIN_CAP,
     LIU_GAINS,
     TABLE_5_11_LIU_GAINS,
     get_feature_set,
@@ -16,7 +15,7 @@ from momentvs.servo.law import AdaptiveGain, IBVSLaw, feature_error, pinv, satur
 from momentvs.servo.metrics import converged, pose_error_mm_deg
 from momentvs.servo.moment_sets import DESIRED_PLANE, TRUE_PLANE
 from momentvs.servo.pose_sets import theta_u_interaction
-from momentvs.setup.lab import desired_pose
+from momentvs.setup.lab import desired_pose, thesis_decay_rates
 from momentvs.sim.targets import load_target
 from momentvs.sim.truth import camera_from_target, exact_moments, project_outline
 
@@ -115,19 +114,27 @@ def _area_errors(gains, ticks=12, dz_mm=20.0, rate=30.0):
     return np.array(errs)
 
 
-def test_table_5_11_gains_capped_as_the_30_hz_loop_needs():
+def test_liu_gains_are_the_rates_the_thesis_lab_reached():
     """Table 5.11's Liu gains read as rates: 150 1/s on the area is past what a 30 Hz loop can
-    follow (the sampled map e <- (1 - g dt) e has |1 - 150/30| = 4 > 1); the defaults capped at
-    GAIN_CAP give each tick the rate they promise."""
+    follow (the sampled map e <- (1 - g dt) e has |1 - 150/30| = 4 > 1), so they cannot be
+    what the lab ran. The defaults are the decay rates Tables 5.12-5.14 imply, each within
+    10 % of the range its DOF's monotone decays give, and give each tick the decay promised."""
     assert get_feature_set("liu").gains == LIU_GAINS
-    assert max(LIU_GAINS) <= GAIN_CAP and LIU_GAINS[:2] == TABLE_5_11_LIU_GAINS[:2]
+    rates = thesis_decay_rates()
+    by_dof = {d: [r[d] for r in rates.values() if d in r] for d in ("x", "z", "rx", "rz")}
+    # xg, yg <- x; a <- z; sx, sy <- rx; alpha <- rz (Table 5.11 prints 0.3, in radians)
+    for gain, dof in zip(
+        (LIU_GAINS[0], LIU_GAINS[2], LIU_GAINS[3], LIU_GAINS[5]), by_dof, strict=True
+    ):
+        lo, hi = min(by_dof[dof]), max(by_dof[dof])
+        assert 0.9 * lo <= gain <= 1.1 * hi, (dof, gain, by_dof[dof])
+    assert LIU_GAINS[5] == TABLE_5_11_LIU_GAINS[5]
     raw = _area_errors(TABLE_5_11_LIU_GAINS, ticks=4, dz_mm=1.0)
     ratio = raw[1:] / raw[:-1]
     assert np.all(ratio < -3.0), ratio  # flips sign and grows each tick: divergence
-    capped = _area_errors(LIU_GAINS, dz_mm=1.0)
-    ratio = capped[1:] / capped[:-1]
-    # no overshoot, and the decay per tick the capped rate promises, 1 - g dt (measured
-    # 0.9686 for 1 - 1/30 = 0.9667: the area is not linear in the depth)
+    lab = _area_errors(LIU_GAINS, dz_mm=1.0)
+    ratio = lab[1:] / lab[:-1]
+    # no overshoot, and the decay per tick the rate promises, 1 - g dt
     assert np.all((ratio > 0) & (ratio < 1))
     np.testing.assert_allclose(ratio, 1.0 - LIU_GAINS[2] / 30.0, atol=3e-3)
     with pytest.raises(InputError):
@@ -250,10 +257,11 @@ def _servo(name, offset_mm_deg, steps, dt=1 / 30):
     return steps, e
 
 
-# measured steps to 1 mm / 0.1 deg from (20, -20, 20 mm, 5, -5, 5 deg): liu 604, tahri 237,
-# chaumette (mean L) 239, pbvs ~ 235; the budgets leave about 30 % margin
+# measured steps to 1 mm / 0.1 deg from (20, -20, 20 mm, 5, -5, 5 deg): liu 1734 (the lab's
+# slow rates, 0.07 1/s on the centroid and area: ln(20) / 0.07 = 43 s = 1280 steps at least),
+# tahri 237, chaumette (current L) 256, pbvs ~ 235; the budgets leave about 25 % margin
 @pytest.mark.parametrize(
-    "name, budget", [("liu", 800), ("tahri", 320), ("chaumette", 320), ("pbvs", 320)]
+    "name, budget", [("liu", 2200), ("tahri", 320), ("chaumette", 320), ("pbvs", 320)]
 )
 def test_converges_from_small_offset(name, budget):
     offset = np.array([20.0, -20.0, 20.0, 5.0, -5.0, 5.0])

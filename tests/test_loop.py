@@ -36,10 +36,11 @@ def _reference(fs):
     return fs.reference(View(view.moments, view.plane, T_cam_target=T))
 
 
-def _loop(name, robot, source=None, rate=15.0, pipeline=None, **kw):
+def _loop(name, robot, source=None, rate=15.0, pipeline=None, gains=None, **kw):
     fs = get_feature_set(name, object_points=TARGET.outline_points())
     ref = _reference(fs)
-    law = IBVSLaw(fs.gains, fs.interaction, angles=fs.angles, max_linear=0.1, max_angular=0.5)
+    gains = fs.gains if gains is None else gains
+    law = IBVSLaw(gains, fs.interaction, angles=fs.angles, max_linear=0.1, max_angular=0.5)
     source = ExactFrameSource(robot, TARGET) if source is None else source
     return ServoLoop(source, fs, ref, law, robot, pipeline, rate_hz=rate, T_desired=T_DESIRED, **kw)
 
@@ -49,8 +50,9 @@ def _start(offset=OFFSET):
 
 
 # measured through the loop at 15 Hz, free camera, exact moments: time to 1 mm / 0.1 deg
-# liu ~ 40 s, tahri/chaumette/pbvs ~ 16 s (the control-law tests count 30 Hz steps)
-@pytest.mark.parametrize("name, duration", [("liu", 55), ("tahri", 22), ("chaumette", 22),
+# liu 58 s (the thesis lab's slow rates), tahri/chaumette/pbvs ~ 16 s (the control-law tests
+# count 30 Hz steps)
+@pytest.mark.parametrize("name, duration", [("liu", 75), ("tahri", 22), ("chaumette", 22),
                                             ("pbvs", 22)])  # fmt: skip
 def test_loop_converges_from_small_offset(name, duration):
     log = _loop(name, FreeCameraAdapter(_start())).run(duration)
@@ -79,7 +81,14 @@ def test_loop_on_rendered_frames():
     cam = FreeCameraAdapter(T0)
     renderer = Renderer(TARGET, "d415-640x480", "clean", seed=0)
     pipe = ImagePipeline(PipelineConfig.for_target(TARGET), "d415-640x480")
-    loop = _loop("liu", cam, RenderFrameSource(cam, renderer), pipeline=pipe)
+    # liu's features through the pipeline, at faster gains than its slow defaults (12 s)
+    loop = _loop(
+        "liu",
+        cam,
+        RenderFrameSource(cam, renderer),
+        pipeline=pipe,
+        gains=(0.9, 0.9, 1.0, 1.0, 1.0, 0.3),
+    )
     # the reference from a rendered desired view, measured like the run's frames
     ref_view = pipe.process(renderer.render(camera_from_target(T_DESIRED)))
     plane = exact_moments(camera_from_target(T_DESIRED), TARGET).plane

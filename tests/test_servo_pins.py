@@ -5,7 +5,9 @@ sim ... --json`` of the code before the servo/experiments redesign (each case na
 command line), the golden capture ``/tmp/golden/capture.sh`` that the redesign was checked
 against (file by file, bit for bit). Here they are compared to 1e-9 relative (times to
 converge, iterations and settings exactly): a change of the loop, a feature set, the law, the
-simulated robot or the image pipeline that moves a servo figure shows up here.
+simulated robot or the image pipeline that moves a servo figure shows up here. Where a default
+has changed since (liu's gains and plane, chaumette's interaction matrix), the case gives the
+old setting explicitly, so the pin still checks the same computation.
 """
 
 import math
@@ -19,7 +21,16 @@ CASES = [
     # momentvs servo sim --method liu --pose A --robot free --frames exact --duration 20 --json
     (
         "liu_A_free_exact",
-        dict(method="liu", initial=POSES_MM_DEG["A"], robot="free", frames="exact", duration_s=20),
+        # the defaults of then, given explicitly since issue 18 changed liu's (see feature_sets)
+        dict(
+            method="liu",
+            initial=POSES_MM_DEG["A"],
+            robot="free",
+            frames="exact",
+            duration_s=20,
+            gains=(0.9, 0.9, 1.0, 1.0, 1.0, 0.3),
+            plane="desired",
+        ),
         {
             "converged": True,
             "time_to_converge_s": 11.333333333333304,
@@ -86,6 +97,7 @@ CASES = [
         "chaumette_D_free_exact",
         dict(
             method="chaumette",
+            interaction="mean",  # the default of then (issue 18 changed it to the current L)
             initial=POSES_MM_DEG["D"],
             robot="free",
             frames="exact",

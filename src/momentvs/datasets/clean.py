@@ -100,7 +100,7 @@ __all__ = [
     "tukey_quartiles",
 ]
 
-ETA_PQ = ((2, 0), (1, 1), (0, 2), (3, 0), (2, 1), (1, 2), (0, 3))
+ETA_PQ = ((2, 0), (1, 1), (0, 2))
 COLUMNS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg", "a_n", "x_n", "y_n") + tuple(
     f"eta{p}{q}" for p, q in ETA_PQ
 )
@@ -118,7 +118,7 @@ def _bad(ds: Dataset, field: str, what: str, rows: np.ndarray) -> InputError:
 
 
 def feature_matrix(ds: Dataset) -> tuple[np.ndarray, np.ndarray]:
-    """The 16 :data:`COLUMNS` (module docstring) of the valid samples, and their indices.
+    """The 12 :data:`COLUMNS` (module docstring) of the valid samples, and their indices.
 
     Raises
     ------
@@ -131,8 +131,8 @@ def feature_matrix(ds: Dataset) -> tuple[np.ndarray, np.ndarray]:
     if bad.any():
         raise _bad(ds, "pose", "is not finite (NaN or inf)", bad)
     idx = np.flatnonzero(np.asarray(ds["valid"], bool))
-    m = np.asarray(ds["m"], dtype=float)[idx, :4, :4]
-    mu = np.asarray(ds["mu"], dtype=float)[idx, :4, :4]
+    m = np.asarray(ds["m"], dtype=float)[idx, :3, :3]
+    mu = np.asarray(ds["mu"], dtype=float)[idx, :3, :3]
     for name, arr in (("m", m), ("mu", mu)):
         bad = ~np.all(np.isfinite(arr), axis=(1, 2))
         if bad.any():
@@ -182,11 +182,26 @@ def sparse_flags(dist: np.ndarray, k: float = IQR_K) -> np.ndarray:
     return out
 
 
-def standardize(X: np.ndarray) -> np.ndarray:
-    """z-score per column, ``(v - mean) / std`` (eq. 5.5); constant columns become 0."""
+def standardize(X: np.ndarray, k: float | None = IQR_K) -> np.ndarray:
+    """z-score per column, ``(v - mean) / std`` (eq. 5.5); constant columns become 0.
+
+    ``mean`` and ``std`` are those of the column's values inside its fences ``Q1 - k IQR``,
+    ``Q3 + k IQR`` (eq. 3.10), so that a few gross outliers do not set the scale of eps;
+    ``k=None`` takes all values (eq. 5.5 as printed).
+    """
     X = np.asarray(X, dtype=float)
-    sd = X.std(axis=0)
-    return (X - X.mean(axis=0)) / np.where(sd > 0, sd, 1.0)
+    if k is None or len(X) < 2:
+        mean, sd = X.mean(axis=0), X.std(axis=0)
+    else:
+        q1, q3 = tukey_quartiles(X)
+        inside = (X >= q1 - k * (q3 - q1)) & (X <= q3 + k * (q3 - q1))
+        cnt = inside.sum(axis=0)
+        mean = np.where(inside, X, 0.0).sum(axis=0) / np.maximum(cnt, 1)
+        sd = np.sqrt(np.where(inside, (X - mean) ** 2, 0.0).sum(axis=0) / np.maximum(cnt, 1))
+        few = (cnt < 2) | (sd == 0)  # degenerate fences: the plain statistics
+        mean = np.where(few, X.mean(axis=0), mean)
+        sd = np.where(few, X.std(axis=0), sd)
+    return (X - mean) / np.where(sd > 0, sd, 1.0)
 
 
 def _workers(n_jobs: int | None) -> int:

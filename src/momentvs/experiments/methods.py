@@ -49,9 +49,9 @@ METHODS: tuple[str, ...] = ("liu", "tahri", "chaumette", "pbvs", "dnn", "functio
 #: every view, the DNN's pose estimate of each view (what a real camera allows), or the
 #: simulator's exact plane (an oracle, to judge a feature set apart from its plane estimate).
 PLANES: tuple[str, ...] = ("desired", "dnn", "true")
-#: Each method's plane when none is asked for; "pose": a pose set, which has none. chaumette
-#: estimates it (as it must on hardware), see :mod:`momentvs.servo.feature_sets`.
-DEFAULT_PLANES = {"liu": "desired", "tahri": "desired", "chaumette": "dnn", "pbvs": "pose",
+#: Each method's plane when none is asked for; "pose": a pose set, which has none. liu and
+#: chaumette estimate it (as they must on hardware), see :mod:`momentvs.servo.feature_sets`.
+DEFAULT_PLANES = {"liu": "dnn", "tahri": "desired", "chaumette": "dnn", "pbvs": "pose",
                   "dnn": "pose", "function": "desired"}  # fmt: skip
 #: Rendered frames of the desired view whose DNN poses are averaged into s* (1 s at 30 Hz).
 DNN_REFERENCE_FRAMES = 30

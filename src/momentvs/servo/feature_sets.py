@@ -40,31 +40,35 @@ we use ``c1, c2``.
 
 Gains (Table 5.11)
 ------------------
-The thesis' Liu gains are ``[0.9, 0.9, 150, 30, 60, 0.3]`` on features in ``[px, px, px^2,
-px^(10/9), px^(10/9), rad]``. With a square, invertible L and per-feature gains, ``v = -L^-1 G
-e`` is unchanged if a feature (and with it its L row) is multiplied by any constant, because
-diagonal matrices commute: ``(D L)^-1 G (D e) = L^-1 G e``. So the feature units (pixels versus
-our normalized coordinates, which differ by fx, fy and fx fy) do not change the meaning of a
-gain: ``g_i`` is a rate (1/s), ``de_i/dt = -g_i e_i``. We read Table 5.11's gains as such rates.
-A second reading was checked and rejected: the DNN row (``L_DNN ~ I``, eq. 5.6) reproduces Table
-5.12's decay only if the arm read translation in mm/s and rotation in rad/s (alpha: RMS 3.5 deg
-over 100 s from 16.2 deg needs 0.003 rad/s per deg = 0.17 1/s); carried to Liu's set with an
-SI-column L, that would make the translation-steering gains (xg, yg, a) 1000 times smaller,
-0.0009 1/s on xg, and a 20 mm x offset still had 19.5 mm left after 30 s in our simulation. The
-rates 150, 30 and 60 1/s are past what a 30 Hz loop can follow (``g dt < 2`` for the sampled map
-``e <- (1 - g dt) e``), so the defaults cap every rate at :data:`GAIN_CAP` = 1 1/s: ``LIU_GAINS
-= [0.9, 0.9, 1, 1, 1, 0.3]`` (1/s), acting on xg, yg (normalized image coordinates), a
-(normalized area), sx, sy (dimensionless) and alpha (rad).
+The thesis' Liu gains are printed as ``[0.9, 0.9, 150, 30, 60, 0.3]`` on features in ``[px,
+px, px^2, px^(10/9), px^(10/9), rad]``, in the lab's Simulink units. Read as rates (1/s) they
+cannot be what the lab ran: 150, 30 and 60 1/s are past what a 30 Hz loop can follow (``g dt <
+2`` for the sampled map ``e <- (1 - g dt) e``; tested), and the lab's errors decayed far more
+slowly. No unit conversion (pixels against normalized coordinates, mm/s against m/s) maps the
+printed numbers onto one consistent set of rates. So the defaults take the rates the lab
+*reached*, read off the thesis' own Tables 5.12-5.14 (:func:`momentvs.setup.lab.
+thesis_decay_rates`: ``r = e0^2 / (2 T RMS^2)`` for errors that decay without growing first):
+z 0.069-0.073 1/s (poses A, B, C), x 0.072 (C), rx 0.10-0.12, rz 0.14-0.33 (A: 0.328, the
+printed 0.3). ``LIU_GAINS = [0.07, 0.07, 0.07, 0.1, 0.1, 0.3]`` (1/s) on xg, yg (x, y), a (z),
+sx, sy (rx, ry) and alpha (rz, the printed 0.3, in radians as ours). With these and the plane
+of each view estimated (the experiments' default for ``liu``: the DNN's), ``liu`` converges
+from A-E with the free camera and from A-C on the Denso with realistic frames in 39-49 s, as
+slowly as the lab's runs. (The previous reading, the printed gains as rates capped at 1 1/s,
+converged from A and B only: its area and sx, sy loops ran about 14 times faster than the lab's,
+and with the desired plane the first commands from C already turned the camera away.)
 
 Interaction matrix and plane per set
 ------------------------------------
-``chaumette`` defaults to ``interaction="mean"`` with the plane of each view estimated (here
-the view's true plane, :data:`~.moment_sets.TRUE_PLANE`; the experiments estimate it with the
-DNN): its px, py have wx/wy rows only 9 deg apart at the desired pose, and from A-E (free
-camera, exact moments, 60 s) it converges from A only with the current L and the desired plane,
-from B, C with the desired L, from D with the mean L, but from all five with the mean L and an
-estimated plane (DNN or exact). ``tahri`` uses the desired L (with the current L it loses C);
-``liu`` the current L, as the thesis.
+``chaumette`` and ``liu`` take the current L with the plane of each view estimated (here the
+view's true plane, :data:`~.moment_sets.TRUE_PLANE`; the experiments estimate it with the DNN,
+as a real camera must). chaumette's px, py have wx/wy rows only 9 deg apart at the desired
+pose; with the mean L and the DNN plane it stalled 13-18 mm / 2.5-3.3 deg off from A and D (a
+small orbit about the target), with the current L and the DNN plane it converges from all of
+A-E (free camera, exact moments) in 5-14 s. With the desired plane liu's first commands from C
+turn the camera away from the goal; with the current L and the true plane it has a second
+equilibrium (C: 132 mm, 27 deg off with zero feature error: sy_liu is not monotonic in a tilt
+about y, the thesis' "minimal feature differences"), which the lab's slow gains avoid.
+``tahri`` uses the desired L (with the current L it loses C).
 
 [Liu09] Liu, Xie, Zhang, "Moment-based visual servoing of a robot with a single camera",
 2009. [T05] Tahri & Chaumette, "Point-based and region-based image moments for visual servoing
@@ -85,7 +89,6 @@ from momentvs.setup.reference import table
 
 __all__ = [
     "DNN_GAINS",
-    "GAIN_CAP",
     "LIU_GAINS",
     "MOMENT_SETS",
     "SET_NAMES",
@@ -97,13 +100,8 @@ __all__ = [
 _T511 = table("table_5_11_gains")
 #: Table 5.11, Liu row, as printed: gains on [xg, yg, a, sx, sy, alpha] in the thesis' units.
 TABLE_5_11_LIU_GAINS: tuple[float, ...] = tuple(float(g) for g in _T511["Liu"]["gains"])
-#: Highest per-feature rate (1/s) used by default for a 30 Hz loop: g dt = 1/30 * 1 keeps
-#: the sampled error map e <- (1 - g dt) e well inside (0, 1) even where L changes fast.
-GAIN_CAP = 1.0
-#: Default gains (1/s) of ``liu``: Table 5.11 read as rates, capped at GAIN_CAP.
-LIU_GAINS: tuple[float, ...] = tuple(
-    float(g) for g in np.minimum(np.asarray(TABLE_5_11_LIU_GAINS), GAIN_CAP)
-)
+#: Default gains (1/s) of ``liu``: the decay rates the thesis' lab reached (see "Gains").
+LIU_GAINS: tuple[float, ...] = (0.07, 0.07, 0.07, 0.1, 0.1, 0.3)
 #: Table 5.11, DNN row, as printed: on (x, y, z mm, rx, ry, rz deg), read by the arm as mm/s
 #: per mm and rad/s per deg (see "Gains" above).
 TABLE_5_11_DNN_GAINS: tuple[float, ...] = tuple(float(g) for g in _T511["DNN"]["gains"])
@@ -133,7 +131,7 @@ MOMENT_SETS: dict[str, MomentFeatureSet] = {
         _TAHRI_CHAUMETTE_GAINS,
         plane=TRUE_PLANE,
         description="Chaumette 2004 centroid, area, px, py, alpha",
-        interaction="mean",
+        interaction="current",
     ),
 }
 #: Names :func:`get_feature_set` knows.

@@ -23,6 +23,7 @@ __all__ = [
     "TOL_DEG",
     "TOL_MM",
     "desired_pose",
+    "thesis_decay_rates",
 ]
 
 #: world <- target: the pin on the table, 307.5 mm in front of the base (thesis 3.2).
@@ -44,3 +45,26 @@ TOL_MM, TOL_DEG = 10.0, 3.0
 def desired_pose() -> np.ndarray:
     """The desired camera pose ``world <- camera`` (4, 4) [m], a fresh array."""
     return pose_from_thesis(*DESIRED_MM_DEG)
+
+
+def thesis_decay_rates(method: str = "Liu", monotone_tol: float = 0.05) -> dict:
+    """The decay rates (1/s) the thesis' lab reached, per pose and DOF, from Tables 5.12-5.14.
+
+    For an error decaying as ``e(t) = e0 exp(-r t)`` over the run's ``T`` = 100 s (Table 5.11),
+    ``RMS = |e0| sqrt((1 - exp(-2 r T)) / (2 r T)) ~ |e0| / sqrt(2 r T)``, so ``r = e0^2 /
+    (2 T RMS^2)`` with ``e0`` = desired - initial (Table 5.10). Only DOFs whose error decays
+    without growing first (``|max| <= (1 + monotone_tol) |e0|``) are returned:
+    ``{"A": {"z": 0.069, ...}, ...}``.
+    """
+    metrics = {k: v for k, v in table("tables_5_12_to_5_14_metrics").items() if k[0] != "_"}
+    T = float(table("table_5_11_gains")["duration_s"])
+    out = {}
+    for pose, tables in metrics.items():
+        rates = {}
+        for i, (dof, row) in enumerate(tables["pose_error"].items()):
+            rms, peak, _ = row[method]
+            e0 = DESIRED_MM_DEG[i] - POSES_MM_DEG[pose][i]
+            if e0 != 0 and abs(peak) <= (1.0 + monotone_tol) * abs(e0):
+                rates[dof] = e0 * e0 / (2.0 * T * rms * rms)
+        out[pose] = rates
+    return out
