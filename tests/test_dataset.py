@@ -118,7 +118,7 @@ def test_exact_moments_agree_with_stored_outline_and_pose(exact_file):
 
 def test_rendered_moments_agree_with_exact(tmp_path):
     out = tmp_path / "r.npz"
-    s = generate(out, 40, seed=2, mode="render", chunk_size=20)
+    s = generate(out, 40, seed=2, mode="render", chunk_size=20, profile="clean", moments="binary")
     ds = load_dataset(out)
     assert s.n == 40 and ds.meta["source"] == "render" and ds.meta["profile"] == "clean"
     ok = np.flatnonzero(ds["valid"])
@@ -137,7 +137,7 @@ def test_rendered_coverage_moments_are_stored_and_closer_to_exact(tmp_path):
     err = {}
     for moments in ("binary", "coverage"):
         out = tmp_path / f"{moments}.npz"
-        generate(out, 12, seed=5, mode="render", chunk_size=12, moments=moments)
+        generate(out, 12, seed=5, mode="render", chunk_size=12, moments=moments, profile="clean")
         ds = load_dataset(out)
         assert ds.meta["moments"] == moments
         K = ds.intrinsics

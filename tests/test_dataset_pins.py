@@ -25,7 +25,7 @@ PINS = {
         "cec6f144d3a2d612d026647f2c520a1f584d97507f95a2ef6d672b24abf31474",
     ),
     "render_clean": (
-        ["--n", "300", "--seed", "3", "--render"],
+        ["--n", "300", "--seed", "3", "--render", "--profile", "clean", "--moments", "binary"],
         dict(n=300, valid=300, m00_sum=12.591067496223362, row=3,
              m=(0.04937268714286228, 0.0020721637065869328, -4.805558147455139e-05),
              area_px_sum=4631376.5, source="render", profile="clean"),

@@ -280,7 +280,7 @@ def test_coverage_moments_let_tahri_converge_on_clean_frames():
     """With the binary mask tahri settles ~60 mm / 12 deg off from B on clean frames (a false
     equilibrium of its nearly tilt-blind c1, c2); coverage moments remove it."""
     base = dict(method="tahri", initial=POSES_MM_DEG["B"], duration_s=15, robot="free",
-                frames="render")  # fmt: skip
+                frames="render", profile="clean")  # fmt: skip
     cov = run_sim(SimConfig(**base, moments="coverage")).summary
     assert cov["converged"], cov["final_error"]
     assert max(abs(v) for v in cov["final_error"].values()) < 1.0  # mm and deg

@@ -333,6 +333,7 @@ def test_recorded_frames_folder(tmp_path):
     for i in range(6):
         cv2.imwrite(str(tmp_path / f"f{i:03d}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
     res = run_live(replace(BASE, camera=f"frames:{tmp_path}", robot="sim", method="liu",
+                           profile="clean",  # the recorded frames' (and the reference's)
                            dry_run=True, stop_converged_s=None, speed=20.0))  # fmt: skip
     s = res["summary"]
     assert s["stop_reason"] == "source_ended" and s["iterations"] == 6

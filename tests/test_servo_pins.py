@@ -134,7 +134,12 @@ CASES = [
     (
         "pbvs_C_denso_render",
         dict(
-            method="pbvs", initial=POSES_MM_DEG["C"], robot="denso", frames="render", duration_s=5
+            method="pbvs",
+            initial=POSES_MM_DEG["C"],
+            robot="denso",
+            frames="render",
+            duration_s=5,
+            profile="clean",  # the default of then (the defaults are realistic frames since)
         ),
         {
             "converged": True,

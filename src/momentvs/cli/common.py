@@ -203,8 +203,8 @@ def target_option():
     return typer.Option("pin", "--target", help="target name or JSON file")
 
 
-def profile_option(help: str = "clean or realistic frames"):
-    return typer.Option("clean", "--profile", help=help)
+def profile_option(help: str = "rendered frames: realistic (the thesis' lab, default) or clean"):
+    return typer.Option("realistic", "--profile", help=help)
 
 
 def moments_option():

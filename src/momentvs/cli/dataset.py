@@ -66,7 +66,9 @@ def generate_command(
     seed: int = seed_option(0, "Master seed (>= 0)."),
     camera: str = typer.Option("d415-640x480", "--camera", help="Camera preset."),
     target: str = typer.Option("pin", "--target", help="Shipped target name or a JSON file."),
-    profile: str = typer.Option("clean", "--profile", help="Render profile: clean or realistic."),
+    profile: str = typer.Option(
+        "realistic", "--profile", help="Render profile: realistic (default) or clean."
+    ),
     exact: bool = typer.Option(
         False, "--exact/--render", help="Exact outline moments, or render + pipeline (default)."
     ),
@@ -78,7 +80,10 @@ def generate_command(
     ),
     resume: bool = typer.Option(False, "--resume", help="Continue an interrupted run."),
     moments: str = typer.Option(
-        "binary", "--moments", help="Rendered frames: binary (thesis mask) or coverage moments."
+        "coverage",
+        "--moments",
+        help="Rendered frames: coverage (default, what the servo and the shipped model read) "
+        "or binary (the thesis' mask) moments.",
     ),
 ) -> None:
     """Random poses of Table 3.2 -> frames -> moments (thesis 3.4), written as .npz."""
@@ -174,16 +179,41 @@ def record_command(
 def clean_command(
     src: Path = typer.Argument(..., help="Input data set (.npz)."),
     out: Path = typer.Option(..., "--out", help="Output .npz file."),
+    iqr: str = typer.Option(
+        "joint",
+        "--iqr",
+        help="IQR fences: joint (log core distance) or columns (per column, any outside).",
+    ),  # fmt: skip
+    iqr_k: float = typer.Option(1.5, "--iqr-k", help="Fence factor of eq. 3.10."),
+    eps: float = typer.Option(1.0, "--eps", help="DBSCAN eps, in z-score units."),
+    min_pts: int = typer.Option(4, "--min-pts", help="DBSCAN MinPts (the point included)."),
     method: str = typer.Option("auto", "--method", help="DBSCAN: auto, dbscan or local."),
     drop_invalid: bool = typer.Option(False, "--drop-invalid", help="Also drop invalid samples."),
 ) -> None:
-    """Remove outliers flagged by both IQR (1.5) and DBSCAN (MinPts 4, eps 1), thesis 3.4.1."""
+    """Remove outliers flagged by both IQR and DBSCAN (thesis 3.4.1; defaults 1.5 IQR,
+    MinPts 4, eps 1).
+
+    Columns: the pose (x, y, z mm; rx, ry, rz deg) and the moments of order <= 2 as a_n,
+    x_n, y_n (eq. 2.38; linear in the target's depth and position) and eta20, eta11, eta02
+    (mu_pq / m00^(1+(p+q)/2), scale invariant), each z-scored (eq. 5.5, with the mean and std
+    of the column's values inside its 1.5 IQR fences), so eps = 1 is one standard deviation
+    everywhere. Not the raw moments (m00 ~ Z^-2, mu_pq ~ Z^-4): their standard deviation is
+    set by the close-range tail, and DBSCAN removed the close poses (17 % of 50,000 clean
+    samples). Not min-max [0, 1]: there eps = 1 is a column's whole range and DBSCAN flags
+    nothing.
+
+    IQR: the fences of eq. 3.10 on one joint statistic, the log core distance (distance to
+    the MinPts-th nearest sample); per-column fences (--iqr columns) cannot see a pose that
+    belongs to another sample. Removes ~0.2-0.7 % of clean generated sets; catches poses
+    moved out of the Table 3.2 box, merged second blobs and ~93 % of mislabelled poses.
+    """
     from momentvs.datasets.clean import clean
     from momentvs.datasets.store import load_dataset, save_dataset
 
     _check_out(out)
     ds = load_dataset(src)
-    cleaned, rep, _ = clean(ds, method=method, drop_invalid=drop_invalid, n_jobs=-1)
+    cleaned, rep, _ = clean(ds, iqr_k=iqr_k, eps=eps, min_pts=min_pts, iqr=iqr, method=method,
+                            drop_invalid=drop_invalid, n_jobs=-1)  # fmt: skip
     save_dataset(cleaned, out)
     for line in rep.lines():
         typer.echo(line)

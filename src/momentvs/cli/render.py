@@ -26,7 +26,7 @@ def render_command(
     ),
     camera: str = typer.Option("d415-640x480", "--camera", help="Camera preset."),
     target: str = typer.Option("pin", "--target", help="Shipped target name or a JSON file."),
-    profile: str = typer.Option("clean", "--profile", help="clean or realistic."),
+    profile: str = typer.Option("realistic", "--profile", help="realistic (default) or clean."),
     seed: int | None = seed_option(None, "Seed of the realistic profile (>= 0; default: random)."),
     output: Path = typer.Option(..., "-o", "--output", help="Image file to write (.png)."),
 ) -> None:

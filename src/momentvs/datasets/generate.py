@@ -388,14 +388,14 @@ def generate(
     seed: int = 0,
     camera: str = "d415-640x480",
     target: str = "pin",
-    profile: str = "clean",
+    profile: str = "realistic",
     mode: str = "render",
     workers: int = 1,
     chunk_size: int | None = None,
     resume: bool = False,
     progress: Callable[[int], None] | None = None,
     stop_after_chunks: int | None = None,
-    moments: str = "binary",
+    moments: str = "coverage",
 ) -> GenerateSummary:
     """Generate a data set of ``n`` random poses (thesis 3.4) into ``out`` (.npz).
 
@@ -417,9 +417,10 @@ def generate(
         Called with the number of samples of every finished chunk.
     stop_after_chunks : int, optional
         Stop (raising KeyboardInterrupt) after this many new chunks: simulates an interruption.
-    moments : "binary" or "coverage"
+    moments : "coverage" or "binary"
         The image pipeline's step 6 for rendered frames (:class:`~momentvs.vision.
-        PipelineConfig`); the thesis' binary mask by default.
+        PipelineConfig`): coverage moments by default (what the servo loop and the shipped
+        model read), or the thesis' binary mask.
     """
     out = Path(out)
     if workers < 1:

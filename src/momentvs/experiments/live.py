@@ -47,7 +47,7 @@ class LiveOptions:
     dry_run: bool = False
     intrinsics: str = "d415-640x480"
     target: str = "pin"
-    profile: str = "clean"
+    profile: str = "realistic"
     seed: int = 0
     gains: tuple[float, ...] | None = None
     tuned: bool = False  # gains, interaction, plane from the shipped tuned-gains file

@@ -80,7 +80,7 @@ class SimConfig:
     rate_hz: float = 30.0
     camera: str = "d415-640x480"
     target: str = "pin"
-    profile: str = "clean"
+    profile: str = "realistic"
     robot: str = "denso"
     frames: str = "render"
     gains: tuple[float, ...] | None = None
