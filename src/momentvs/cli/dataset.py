@@ -204,8 +204,9 @@ def clean_command(
 
     IQR: the fences of eq. 3.10 on one joint statistic, the log core distance (distance to
     the MinPts-th nearest sample); per-column fences (--iqr columns) cannot see a pose that
-    belongs to another sample. Removes ~0.2-0.7 % of clean generated sets; catches poses
-    moved out of the Table 3.2 box, merged second blobs and ~93 % of mislabelled poses.
+    belongs to another sample. Removes 0.02-0.8 % of clean generated sets (less the larger
+    the set) and catches all poses moved out of the Table 3.2 box, all merged second blobs
+    and 90-94 % of poses of another sample (module momentvs.datasets.clean).
     """
     from momentvs.datasets.clean import clean
     from momentvs.datasets.store import load_dataset, save_dataset

@@ -12,47 +12,52 @@ moments, and the central moments" (3.4), and its one normalization is 5.4's: "No
 scales the values of datasets to a common range, typically between 0 and 1 [...] using the
 mean and variance of the data through a process called z-score normalization" (eq. 5.5).
 
-Decisions (numbers: clean exact data sets of :func:`~momentvs.datasets.generate.generate`)
----------------------------------------------------------------------------------------------
-* Scale: the z-score of eq. 5.5 per column over the tested samples, so eps = 1 is one
-  standard deviation of every column. Not min-max to [0, 1]: there eps = 1 is a column's
-  whole range, and DBSCAN flags none of 50,000 clean samples and none of 150 gross outliers
-  (those of ``tests/test_clean.py``), so it is not the scale in which the thesis' DBSCAN found
-  1,793 noise points.
-* Columns: 16, the pose as the thesis prints it (x, y, z mm; rx, ry, rz deg, rx in [0, 360):
-  the manipulator's reading, 3.4.1's "camera and manipulator readings") and the ten moments
-  of order <= 3 that the DNN's ten inputs are made of (5.5.1: m00, xg, yg, the seven mu_pq),
-  each expressed so that one standard deviation is about the same distance in pose across the
-  workspace: ``a_n, x_n, y_n`` (eq. 2.38's ``a_n = Z* sqrt(a*/a)``, ``x_n = a_n x_g``,
-  ``y_n = a_n y_g``, without the constant ``Z* sqrt(a*)`` that the z-score removes), linear in
-  the target's depth and position (their interaction matrices for a parallel target have -1
-  on v_z, v_x, v_y), and the scale-normalized central moments ``eta_pq = mu_pq /
-  m00^(1 + (p+q)/2)``, 2 <= p+q <= 3 (Hu's normalization: scale invariant). The raw moments
-  are not usable with one eps: m00 ~ Z^-2 and mu_pq ~ Z^-(p+q+2), so their standard deviation
-  is set by the close-range tail; far samples crowd within a fraction of eps while close ones
-  lie eps apart. On the raw columns (z-scored pose and m_ij) the rule removed 16.6 % of 50,000
-  clean samples (5.3 % of 200,000, 19 % of 40,000 rendered ones), 65-91 % of them from
-  z < 250 mm.
+Decisions
+---------
+* Scale: the z-score of eq. 5.5 per column, so eps = 1 is one standard deviation of every
+  column; the mean and standard deviation are those of the column's values inside its 1.5
+  IQR fences (eq. 3.10), so that a few gross outliers do not set the scale (one pose 10 km
+  off would otherwise squeeze z into 0.01 standard deviations). Not min-max to [0, 1]: there
+  eps = 1 is a column's whole range, and DBSCAN flags none of 50,000 clean samples and none
+  of 150 gross outliers, so that is not the scale in which the thesis' DBSCAN found 1,793.
+* Columns (12, :data:`COLUMNS`): the pose as the thesis prints it (x, y, z mm; rx, ry, rz
+  deg, rx in [0, 360): the manipulator's reading, 3.4.1's "camera and manipulator
+  readings") and the moments of order <= 2 expressed so that one standard deviation is about
+  the same distance in pose across the workspace: ``a_n, x_n, y_n`` (eq. 2.38's ``a_n = Z*
+  sqrt(a*/a)``, ``x_n = a_n x_g``, ``y_n = a_n y_g``, without the constant ``Z* sqrt(a*)``
+  that the z-score removes), linear in the target's depth and position (for a parallel
+  target their interaction matrices have -1 on v_z, v_x, v_y), and ``eta_pq = mu_pq /
+  m00^(1 + (p+q)/2)``, p+q = 2 (Hu's scale normalization). The raw moments cannot share one
+  eps: m00 ~ Z^-2 and mu_pq ~ Z^-(p+q+2), so their standard deviation is set by the
+  close-range tail; far samples crowd within a fraction of eps while close ones lie eps
+  apart. On the raw columns (z-scored pose and m_ij, m00..m03) the rule removed 10.2 % of
+  100,000 clean exact samples (16.6 % of 50,000, 5.3 % of 200,000) and 24.8 % of 20,000
+  rendered ones, mostly from z < 250 mm (KS p of z: 1e-135). The third-order eta_pq (the
+  DNN's mu21, mu12, mu30, mu03) are left out: they vary least uniformly with the pose and
+  doubled the clean removal (0.8 % of 50,000) without catching more outliers.
 * IQR: the fences of eq. 3.10 on one joint statistic, the log of each sample's core distance
   (the distance to its MinPts-th nearest tested sample, itself included, in the z-scored
   columns): a sample is flagged when its neighbourhood is unusually sparse for this data set,
   ``log d > Q3 + 1.5 IQR`` (the log because a distance scales multiplicatively with density;
   samples at distance 0, duplicates, are never flagged and do not enter the quartiles).
-  Per-column fences (``iqr="columns"``: flagged when any of the 16 columns lies outside its
-  fences, as Fig. 3.19's boxplots read) see one column at a time: a pose of another sample
-  lies inside every fence (they flag 1 % of such rows), so the AND rule could never remove
-  it. The joint fence also keeps the AND "robust and conservative" (3.4.1) below the thesis'
-  size: eps is an absolute density threshold that clean data fall below when there are fewer
-  samples (at 10,000 rendered samples the median core distance exceeds eps and DBSCAN alone
-  flags ~40 %), and the relative fence bounds what is removed to the unusually sparse ones.
+  Per-column fences (``iqr="columns"``: flagged when any column lies outside its fences, as
+  Fig. 3.19's boxplots read) see one column at a time: a pose of another sample lies inside
+  every fence (2 % of such rows flagged), so the AND rule could never remove it. The joint
+  fence also keeps the AND "robust and conservative" (3.4.1) below the thesis' size: eps is
+  an absolute density threshold that clean data fall below when there are fewer samples (at
+  20,000 rendered samples DBSCAN alone flags ~25 %), and the relative fence bounds what is
+  removed to the unusually sparse ones (mostly at the corners of the Table 3.2 box).
 
-With these defaults, removed from clean data: 0.3 % of 50,000 exact samples, 0.1 % of 100,000,
-0.6-1.0 % of 10,000 rendered ones (clean, realistic profile); caught from injected gross
-outliers: 100 % of poses moved 200-500 mm out of the Table 3.2 box, 100 % of moments of a
-segmentation that merged a second blob (25-100 % of the target's area), about 93 % of poses
-of another sample (the rest are the camera displaced along y with the compensating rx, or
-along x with ry, that the look-at leaves an almost unchanged image: the coupling 5.5's DNN
-also finds hardest).
+Measured with the defaults (``tests/test_clean.py``): removed from clean data 0.4 % of
+50,000 exact samples, 0.15 % of 100,000, 0.02 % of 200,000, 8 of 600,000, 0.6-0.8 % of
+20,000 rendered ones (clean and realistic profiles); no pose coordinate's distribution moves
+(KS p > 0.99). Of 100 gross outliers of each kind among 100,000 exact samples: 100 % of poses
+moved 200-500 mm out of the Table 3.2 box, 100 % of moments of a segmentation that merged a
+second blob (a square of 25-100 % of the target's area beside it), 91 % of poses of another
+sample (90-94 % over other seeds and sizes; the original rule caught 100 %, 54 %, 25 % and
+removed 10 % of the clean rows). The mislabelled rows left are the camera displaced along y
+with a compensating rx (or x with ry) at a similar distance and rz: the look-at leaves an
+almost unchanged image, the coupling that 5.5's DNN also finds hardest.
 
 Inputs
 ------
@@ -67,15 +72,14 @@ Large data sets
 local: a point is a core point when at least MinPts points (itself included) lie within eps,
 and noise when it is not a core point and no core point lies within eps. ``method="local"``
 computes exactly that with scipy's k-d tree: the core distance of every point (O(N MinPts)
-memory, the same distances the joint IQR uses) decides the core points, then the nearest core
+memory, the distances the joint IQR uses) decides the core points, then the nearest core
 point of each non-core point decides between border and noise. It gives the same noise set as
-``sklearn.cluster.DBSCAN`` (tested), in bounded memory: cleaning 200,000 exact samples takes
-about 10 s on this machine's 2 cores (76 s before, with scikit-learn's tree on the raw
-columns), 600,000 about 45 s and 1.2 GB with the data set. ``method="auto"`` runs
-``sklearn.cluster.DBSCAN`` itself up to ``dbscan_max`` (20,000) samples when its
-neighbourhoods, estimated by counting the eps-neighbours of 2,000 random samples, fit
-``memory_budget`` bytes, and ``local`` otherwise. Nothing is subsampled or chunked: the noise
-set is exact at any size.
+``sklearn.cluster.DBSCAN`` (tested), in bounded memory: on this machine's 2 cores cleaning
+200,000 exact samples takes 7-10 s (the original rule: 32-76 s), 600,000 about 36 s and
+1.1 GB with the data set loaded. ``method="auto"`` runs ``sklearn.cluster.DBSCAN`` itself up
+to ``dbscan_max`` (20,000) samples when its neighbourhoods, estimated by counting the
+eps-neighbours of 2,000 random samples, fit ``memory_budget`` bytes, and ``local`` otherwise.
+Nothing is subsampled or chunked: the noise set is exact at any size.
 """
 
 from __future__ import annotations
@@ -110,8 +114,8 @@ EPS = 1.0
 IQR_MODES = ("joint", "columns")
 
 
-def _bad(ds: Dataset, field: str, what: str, rows: np.ndarray) -> InputError:
-    bad = np.flatnonzero(rows)
+def _bad(ds: Dataset, field: str, what: str, bad: np.ndarray) -> InputError:
+    """The error naming the file, the field and the samples ``bad`` (indices)."""
     return InputError(
         f"{ds.path}: field {field!r} {what} in {bad.size} sample(s) (first: sample {bad[0]})"
     )
@@ -129,7 +133,7 @@ def feature_matrix(ds: Dataset) -> tuple[np.ndarray, np.ndarray]:
     pose = np.asarray(ds["pose"], dtype=float)
     bad = ~np.all(np.isfinite(pose), axis=1)
     if bad.any():
-        raise _bad(ds, "pose", "is not finite (NaN or inf)", bad)
+        raise _bad(ds, "pose", "is not finite (NaN or inf)", np.flatnonzero(bad))
     idx = np.flatnonzero(np.asarray(ds["valid"], bool))
     m = np.asarray(ds["m"], dtype=float)[idx, :3, :3]
     mu = np.asarray(ds["mu"], dtype=float)[idx, :3, :3]
@@ -168,11 +172,12 @@ def iqr_flags(X: np.ndarray, k: float = IQR_K) -> np.ndarray:
 def sparse_flags(dist: np.ndarray, k: float = IQR_K) -> np.ndarray:
     """True where ``log(dist)`` exceeds the upper fence ``Q3 + k IQR`` of eq. 3.10.
 
-    The joint IQR of the module docstring, on core distances ``dist``; zero distances are
-    never flagged and are left out of the quartiles.
+    The joint IQR of the module docstring, on core distances ``dist``; zero distances
+    (duplicates) and infinite ones (fewer than MinPts samples) are never flagged and are left
+    out of the quartiles.
     """
     dist = np.asarray(dist, dtype=float)
-    pos = dist > 0
+    pos = (dist > 0) & np.isfinite(dist)
     out = np.zeros(dist.shape, bool)
     if pos.sum() < 2:
         return out
@@ -312,12 +317,20 @@ class CleanReport:
         ]
 
 
-def _check_settings(iqr_k, eps, min_pts, iqr) -> None:
-    if not (np.isfinite(iqr_k) and iqr_k >= 0):
+def _check_settings(iqr_k, eps, min_pts, iqr, method) -> None:
+    def number(v) -> float:
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            return float("nan")
+
+    if method not in ("auto", "dbscan", "local"):
+        raise InputError(f"method must be auto, dbscan or local, got {method!r}")
+    if not (np.isfinite(number(iqr_k)) and number(iqr_k) >= 0):
         raise InputError(f"iqr_k must be a finite number >= 0, got {iqr_k!r}")
-    if not (np.isfinite(eps) and eps > 0):
+    if not (np.isfinite(number(eps)) and number(eps) > 0):
         raise InputError(f"eps must be a finite number > 0, got {eps!r}")
-    if int(min_pts) != min_pts or min_pts < 1:
+    if not (np.isfinite(number(min_pts)) and number(min_pts) >= 1 and number(min_pts) % 1 == 0):
         raise InputError(f"min_pts must be an integer >= 1, got {min_pts!r}")
     if iqr not in IQR_MODES:
         raise InputError(f"iqr must be {' or '.join(IQR_MODES)}, got {iqr!r}")
@@ -355,7 +368,7 @@ def clean(
     Dataset, CleanReport, ndarray
         The cleaned data set, the report and the boolean mask of removed samples.
     """
-    _check_settings(iqr_k, eps, min_pts, iqr)
+    _check_settings(iqr_k, eps, min_pts, iqr, method)
     min_pts = int(min_pts)
     X, idx = feature_matrix(ds)
     removed = np.zeros(ds.n, dtype=bool)
@@ -366,8 +379,6 @@ def clean(
         kd = core_distances(Z, min_pts, n_jobs)
         f_iqr = sparse_flags(kd, iqr_k) if iqr == "joint" else iqr_flags(X, iqr_k)
         f_db, used = dbscan_noise(Z, eps, min_pts, method=method, n_jobs=n_jobs, core_dist=kd)
-    elif method not in ("auto", "dbscan", "local"):
-        raise InputError(f"method must be auto, dbscan or local, got {method!r}")
     removed[idx[f_iqr & f_db]] = True
     keep = ~removed
     invalid = np.ones(ds.n, bool)
