@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test bench figures lint clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -21,9 +21,13 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
+figures: $(STAMP)
+	$(BIN)/python figures/convergence.py --out docs/convergence.md
+	$(BIN)/python figures/cleaning.py --out docs/cleaning.md
+
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks figures
+	$(BIN)/ruff format --check src tests benchmarks figures
 
 clean:
 	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache

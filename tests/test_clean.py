@@ -20,10 +20,14 @@ from momentvs.datasets.clean import (
     tukey_quartiles,
 )
 from momentvs.datasets.generate import exact_samples, generate
+from momentvs.datasets.outliers import (
+    append_rows,
+    catch_rates,
+    inject_gross_outliers,
+)
 from momentvs.datasets.sampler import UP, PoseSampler
 from momentvs.datasets.store import (
     FORMAT,
-    PER_SAMPLE,
     REASONS,
     SCHEMA_VERSION,
     Dataset,
@@ -32,14 +36,11 @@ from momentvs.datasets.store import (
 )
 from momentvs.errors import InputError
 from momentvs.geometry import look_at, pose_to_thesis
-from momentvs.moments import moments_from_raw, polygon_moments
-from momentvs.setup.lab import BOX_M
 
 N_EXACT = 100_000  # the k-d tree cleans it in ~3 s; DBSCAN's density means something here
 N_RENDER = 20_000  # ~5 s to render on 2 workers
 KS_ALPHA = 0.05  # level of the two-sample KS test per pose coordinate
 POSE = ("x", "y", "z", "rx", "ry", "rz")
-KINDS = ("out of box", "merged blob", "mislabelled")
 
 
 @pytest.fixture(scope="module")
@@ -54,68 +55,6 @@ def render_set(tmp_path_factory) -> Dataset:
     path = tmp_path_factory.mktemp("clean") / "render.npz"
     generate(path, N_RENDER, seed=12, mode="render", workers=2)
     return load_dataset(path)
-
-
-def _append(ds: Dataset, rows: dict[str, np.ndarray]) -> Dataset:
-    arrays = dict(ds.arrays)
-    for key, extra in rows.items():
-        arrays[key] = np.concatenate([ds[key], extra])
-    return Dataset(arrays, dict(ds.meta), ds.path)
-
-
-def _second_blob(m: np.ndarray, rng: np.random.Generator, tries: int = 50):
-    """Raw moments of a square (25-100 % of the target's area) in view beside the target,
-    not overlapping it (None where none fits), in normalized image coordinates."""
-    n = len(m)
-    m00 = m[:, 0, 0]
-    xg, yg = m[:, 1, 0] / m00, m[:, 0, 1] / m00
-    side = np.sqrt(rng.uniform(0.25, 1.0, n) * m00)
-    found = np.zeros(n, bool)
-    centre = np.zeros((n, 2))
-    for _ in range(tries):
-        c = np.column_stack([rng.uniform(-0.5, 0.5, n), rng.uniform(-0.37, 0.37, n)])
-        inside = (np.abs(c[:, 0]) + side / 2 < 0.5) & (np.abs(c[:, 1]) + side / 2 < 0.37)
-        apart = np.hypot(c[:, 0] - xg, c[:, 1] - yg) > 1.3 * np.sqrt(m00) + side / np.sqrt(2)
-        new = inside & apart & ~found
-        centre[new], found[new] = c[new], True
-    square = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
-    verts = centre[:, None, :] + side[:, None, None] * square
-    return polygon_moments(verts, order=m.shape[-1] - 1).m, found
-
-
-def _inject(ds: Dataset, k: int, seed: int = 5) -> tuple[Dataset, np.ndarray]:
-    """``k`` gross outliers of each kind appended to ``ds``; the kind of every row (0: clean).
-
-    1. the pose moved 200-500 mm out of the Table 3.2 box in x, y or z (a wrong reading);
-    2. the moments of a segmentation that merged a second blob (raw moments add);
-    3. the pose (and camera pose) of another sample (a mislabelled row).
-    """
-    rng = np.random.default_rng(seed)
-    src = rng.permutation(ds.n)
-    box = ds.take(src[:k])
-    pose = box["pose"].copy()
-    axis = rng.integers(0, 3, k)
-    lo, hi = (np.array([b[i] for b in BOX_M]) * 1000.0 for i in (0, 1))
-    out = rng.uniform(200.0, 500.0, k)
-    pose[np.arange(k), axis] = np.where(rng.random(k) < 0.5, lo[axis] - out, hi[axis] + out)
-    box.arrays["pose"] = pose
-    cand = ds.take(src[k : 5 * k])
-    extra, fits = _second_blob(cand["m"], rng)
-    blob = cand.take(np.flatnonzero(fits)[:k])
-    merged = moments_from_raw(blob["m"] + extra[np.flatnonzero(fits)[:k]])
-    blob.arrays["m"], blob.arrays["mu"] = merged.m, merged.mu
-    assert blob.n == k
-    wrong = ds.take(src[5 * k : 6 * k])
-    other = rng.choice(ds.n, k)
-    wrong.arrays["pose"] = ds["pose"][other]
-    wrong.arrays["camera_pose"] = ds["camera_pose"][other]
-    rows = {key: np.concatenate([box[key], blob[key], wrong[key]]) for key in PER_SAMPLE}
-    kind = np.repeat(np.arange(4), [ds.n, k, k, k])
-    return _append(ds, rows), kind
-
-
-def _catch(removed: np.ndarray, kind: np.ndarray) -> dict[str, float]:
-    return {name: float(removed[kind == j + 1].mean()) for j, name in enumerate(KINDS)}
 
 
 def _trajectory_dataset(n_goals=30, steps=100, seed=0) -> Dataset:
@@ -171,9 +110,9 @@ def test_clean_data_lose_under_one_percent_and_keep_their_pose_distribution(whic
 
 def test_gross_outliers_are_caught(exact_set):
     k = 100  # of each kind: 0.3 % of the rows in all, like the thesis' 1,777 of ~633,000
-    ds, kind = _inject(exact_set, k)
+    ds, kind = inject_gross_outliers(exact_set, k)
     _, rep, removed = clean(ds, n_jobs=-1)
-    catch = _catch(removed, kind)
+    catch = catch_rates(removed, kind)
     assert catch["out of box"] >= 0.95 and catch["merged blob"] >= 0.95, catch
     # a pose of another sample along the look-at's y/rx or x/ry coupling leaves the image
     # almost unchanged: a few of those stay (6-10 %, module docstring)
@@ -184,11 +123,13 @@ def test_gross_outliers_are_caught(exact_set):
 
 
 def test_per_column_fences_cannot_see_a_pose_of_another_sample(exact_set):
-    ds, kind = _inject(exact_set.take(slice(0, 30_000)), 60, seed=6)
+    ds, kind = inject_gross_outliers(exact_set.take(slice(0, 30_000)), 60, seed=6)
     _, _, joint = clean(ds, n_jobs=-1)
     _, _, cols = clean(ds, iqr="columns", n_jobs=-1)
-    assert _catch(cols, kind)["mislabelled"] < 0.2 < 0.8 < _catch(joint, kind)["mislabelled"]
-    assert _catch(cols, kind)["out of box"] == 1.0
+    assert (
+        catch_rates(cols, kind)["mislabelled"] < 0.2 < 0.8 < catch_rates(joint, kind)["mislabelled"]
+    )
+    assert catch_rates(cols, kind)["out of box"] == 1.0
 
 
 def test_one_wild_value_does_not_set_the_scale(exact_set):
@@ -196,7 +137,7 @@ def test_one_wild_value_does_not_set_the_scale(exact_set):
     _, _, before = clean(ds, n_jobs=-1)
     wild = ds.take([0])
     wild.arrays["pose"] = wild["pose"] + np.array([[0, 0, 1e7, 0, 0, 0]])  # 10 km up
-    _, _, after = clean(_append(ds, dict(wild.arrays)), n_jobs=-1)
+    _, _, after = clean(append_rows(ds, dict(wild.arrays)), n_jobs=-1)
     assert after[-1]
     assert np.mean(after[:-1] != before) < 1e-3
 
