@@ -68,12 +68,39 @@ def _cell(runs: dict) -> str:
             f"{min(t):.0f}-{max(t):.0f} s)")  # fmt: skip
 
 
+def rms_against(results: dict, ours: str, theirs: str, col: str) -> str:
+    """Average RMS pose error (translation mm, rotation deg) of two rows over the poses where
+    both converge, and how much lower ours is (the thesis' headline, 5.6: 32 %)."""
+    a, b = results[ours][col], results[theirs][col]
+    both = [p for p in a if a[p].get("converged") and b.get(p, {}).get("converged")]
+    if not both:
+        return f"{ours} against {theirs}: no pose where both converge"
+
+    def avg(runs, dofs):
+        return float(np.mean([runs[p]["metrics"]["pose_error"][d]["rms"] for p in both
+                              for d in dofs]))  # fmt: skip
+
+    t = [avg(r, ("x", "y", "z")) for r in (a, b)]
+    r = [avg(r, ("rx", "ry", "rz")) for r in (a, b)]
+    return (
+        f"{ours} against {theirs} ({col}, poses {' '.join(both)}): average RMS pose error "
+        f"{t[0]:.1f} against {t[1]:.1f} mm and {r[0]:.2f} against {r[1]:.2f} deg "
+        f"({100 * (1 - t[0] / t[1]):.0f} % and {100 * (1 - r[0] / r[1]):.0f} % lower)"
+    )
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("docs/convergence.md"))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--quick", action="store_true", help="20 s runs from A and B only")
+    ap.add_argument("--from-json", type=Path, help="redraw the tables of a previous run's JSON")
     args = ap.parse_args(argv)
+    if args.from_json is not None:
+        doc = json.loads(args.from_json.read_text())
+        print(render(doc["runs"], doc["monte_carlo"], doc["duration_s"], doc["poses"],
+                     doc["wall_s"]))  # fmt: skip
+        return 0
     duration = 20.0 if args.quick else 100.0
     poses = "AB" if args.quick else "ABCDE"
     jobs = [(r, c, p, {**rf, **cf, "duration_s": duration})
@@ -89,6 +116,22 @@ def main(argv=None) -> int:
     mc_cfg = SimConfig(method=mc["methods"][0], tuned=False, **mc["config"])
     n_mc = 4 if args.quick else mc["n"]
     carlo = monte_carlo(mc["methods"], n_mc, mc["seed"], mc_cfg)
+    wall = time.perf_counter() - t0
+    text = render(results, carlo, duration, poses, wall)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text)
+    doc = {"settings": SETTINGS, "rows": ROWS, "runs": results, "monte_carlo": carlo,
+           "duration_s": duration, "poses": poses, "wall_s": wall,
+           "base_config": asdict(SimConfig())}  # fmt: skip
+    args.out.with_suffix(".json").write_text(json.dumps(doc, indent=1, default=str) + "\n")
+    print(text)
+    return 0
+
+
+def render(results: dict, carlo: dict, duration: float, poses: str, wall: float) -> str:
+    """The Markdown of :func:`main`'s runs."""
+    n_mc = carlo["n"]
+    mc = MONTE_CARLO
     lines = [
         "# Servo convergence (`make figures`: figures/convergence.py)",
         "",
@@ -107,15 +150,15 @@ def main(argv=None) -> int:
     for m, r in carlo["methods"].items():
         lo, hi = r["success_ci95"]
         lines.append(f"| `{m}` | {r['converged']}/{r['runs']} | {100 * lo:.0f}-{100 * hi:.0f} % |")
-    lines += ["", f"({len(jobs)} runs and the Monte-Carlo in {time.perf_counter() - t0:.0f} s.)"]
-    text = "\n".join(lines) + "\n"
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text)
-    doc = {"settings": SETTINGS, "rows": ROWS, "runs": results, "monte_carlo": carlo,
-           "base_config": asdict(SimConfig())}  # fmt: skip
-    args.out.with_suffix(".json").write_text(json.dumps(doc, indent=1, default=str) + "\n")
-    print(text)
-    return 0
+    col = "Denso, realistic frames (default)"
+    lines += [
+        "",
+        "- " + rms_against(results, "`dnn`", "`liu`", col),
+        "- " + rms_against(results, "`dnn --gains tuned`", "`liu --gains tuned`", col),
+    ]
+    n_runs = sum(len(c) for r in results.values() for c in r.values())
+    lines += ["", f"({n_runs} runs and the Monte-Carlo in {wall:.0f} s.)"]
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
