@@ -85,3 +85,30 @@ def test_an_unwritable_numba_cache_falls_back_to_a_writable_one(tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], env=bad, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert "/proc/" not in proc.stdout and "(6,)" in proc.stdout
+
+
+@pytest.mark.parametrize(
+    "text, said",
+    [
+        ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+        ('{"format": "x", "n": ' + "7" * 5000 + "}", "unreadable number"),
+        ("{", "not valid JSON"),
+    ],
+)
+def test_every_json_a_user_hands_in_is_read_by_one_careful_reader(tmp_path, text, said):
+    """Targets, models, function models, tuned gains, thesis tables: one reader, one line."""
+    from momentvs.experiments.tuned import load_tuned
+    from momentvs.learn.function.io import load_model as load_function_model
+    from momentvs.setup.reference import thesis_tables
+    from momentvs.sim.targets import load_target
+
+    path = tmp_path / "model" / "model.json"
+    path.parent.mkdir()
+    path.write_text(text)
+    (path.parent / "weights.npz").write_bytes(b"")
+    fconfig = tmp_path / "model" / "config.json"
+    fconfig.write_text(text)
+    for load, arg in ((load_target, path), (load_model, path.parent), (load_tuned, path),
+                      (thesis_tables, path), (load_function_model, path.parent)):  # fmt: skip
+        with pytest.raises(InputError, match=said):
+            load(arg)

@@ -443,7 +443,7 @@ def test_bad_inputs_raise_input_error_with_a_clear_message(small_sets, tmp_path)
         return d
 
     for name, text, msg in (
-        ("json", "{", "unreadable"),
+        ("json", "{", "not valid JSON"),
         ("format", json.dumps({**meta, "format": "other"}), "not a momentvs-function-feature"),
         ("version", json.dumps({**meta, "version": 2}), "version 2; this momentvs reads 1"),
         ("structure", json.dumps({**meta, "structure": {}}), "bad structure entry"),

@@ -89,7 +89,7 @@ def test_missing_key_invalid_json_missing_file(tmp_path):
     del data["colour"]
     with pytest.raises(InputError, match="missing key 'colour'"):
         load_target(_write(tmp_path, data))
-    with pytest.raises(InputError, match="invalid JSON"):
+    with pytest.raises(InputError, match="not valid JSON"):
         load_target(_write(tmp_path, "{not json"))
     with pytest.raises(InputError, match="not found"):
         load_target(tmp_path / "nope.json")

@@ -19,6 +19,7 @@ from momentvs.camera import CAMERA_PRESETS, Intrinsics, camera_preset, parse_int
 from momentvs.cli.common import name_list, numbers
 from momentvs.errors import InputError
 from momentvs.features import EQUATIONS, FEATURE_NAMES, compute_features
+from momentvs.jsonfile import read_json
 from momentvs.moments import Moments, mask_moments, polygon_moments
 
 __all__ = ["features_command", "read_mask"]
@@ -39,18 +40,7 @@ def _result_json(moments: Moments, features: dict, plane) -> dict:
 
 
 def _load_polygons(path: Path) -> list[tuple[np.ndarray, tuple[float, float, float]]]:
-    try:
-        data = json.loads(path.read_text())
-    except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{path} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
-    except RecursionError:
-        raise InputError(f"{path}: JSON nested too deeply (expected polygons of [x, y])") from None
-    except ValueError as exc:  # e.g. an integer of thousands of digits
-        raise InputError(
-            f"{path}: unreadable number in the JSON ({str(exc).split(';')[0]})"
-        ) from None
+    data = read_json(path)
     if not isinstance(data, dict) or not isinstance(data.get("polygons"), list):
         raise InputError(f'{path}: expected {{"polygons": [{{"vertices": [[x, y], ...]}}, ...]}}')
     if not data["polygons"]:

@@ -539,7 +539,7 @@ def _open_parts(parts: Path, cfg: GenerateConfig, resume: bool) -> None:
         raise InputError(f"{parts} holds an unfinished run; pass --resume or delete it")
     try:
         old = json.loads(manifest.read_text())
-    except (OSError, json.JSONDecodeError):
+    except (OSError, ValueError, RecursionError):
         raise InputError(f"{manifest}: missing or unreadable; delete {parts}") from None
     if old != cfg.as_dict():
         diff = ", ".join(f"{k} {old.get(k)!r} -> {v!r}" for k, v in cfg.as_dict().items()

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from momentvs.errors import InputError
 from momentvs.experiments.methods import plane_mode, template
+from momentvs.jsonfile import read_json
 
 __all__ = ["TUNED_PATH", "load_tuned", "save_tuned"]
 
@@ -22,12 +23,10 @@ TUNED_PATH = Path(__file__).resolve().parents[1] / "data" / "tuned_gains.json"
 def load_tuned(path=None) -> dict:
     """``{method: {"gains", "interaction", "plane", ...}}`` of a tuned-gains file."""
     p = TUNED_PATH if path is None else Path(path)
-    try:
-        data = json.loads(p.read_text())
-        methods = data["methods"]
-    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise InputError(f"cannot read tuned gains {p}: {exc!r}") from None
-    return methods
+    data = read_json(p, "tuned gains")
+    if not isinstance(data, dict) or not isinstance(data.get("methods"), dict):
+        raise InputError(f'{p}: not a tuned-gains file (no "methods" object)')
+    return data["methods"]
 
 
 def save_tuned(result: dict, path) -> Path:
@@ -36,7 +35,9 @@ def save_tuned(result: dict, path) -> Path:
     p = Path(path)
     data = {"about": "gains found by `momentvs tune gains`, per method", "methods": {}}
     if p.is_file():
-        data = json.loads(p.read_text())
+        data = read_json(p, "tuned gains")
+        if not isinstance(data, dict) or not isinstance(data.get("methods"), dict):
+            raise InputError(f"{p}: not a tuned-gains file; refusing to overwrite it")
     cfg, method = result["config"], result["method"]
     plane = None if plane_mode(method) == "pose" else plane_mode(method, cfg["plane"])
     data["methods"][method] = {

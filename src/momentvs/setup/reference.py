@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import copy
 import functools
-import json
 from pathlib import Path
 
 from momentvs.errors import InputError
+from momentvs.jsonfile import read_json
 
 __all__ = ["TABLES_PATH", "dnn_reference", "servo_metrics", "table", "thesis_tables"]
 
@@ -24,9 +24,9 @@ TABLES_PATH = Path(__file__).resolve().parent / "data" / "thesis_tables.json"
 def _read(path: str) -> dict:
     p = Path(path)
     try:
-        data = json.loads(p.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"cannot read thesis tables {p}: {exc}") from None
+        data = read_json(p)
+    except InputError as exc:
+        raise InputError(f"cannot read thesis tables: {exc}") from None
     if not isinstance(data, dict):
         raise InputError(f"{p}: thesis tables must be a JSON object")
     return data

@@ -25,7 +25,6 @@ frame's origin is the silhouette's centroid.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -33,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from momentvs.errors import InputError
+from momentvs.jsonfile import parse_json
 from momentvs.moments import polygon_moments
 
 FORMAT = "momentvs-target/1"
@@ -256,8 +256,4 @@ def load_target(path_or_name: str | Path | Target = DEFAULT_TARGET) -> Target:
         except (OSError, UnicodeDecodeError) as exc:
             raise InputError(f"cannot read target file {text_name}: {exc}") from None
         source = text_name
-    try:
-        data = json.loads(raw)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{source}: invalid JSON ({exc.msg}, line {exc.lineno})") from None
-    return Target.from_dict(data, source=source)
+    return Target.from_dict(parse_json(raw, source), source=source)

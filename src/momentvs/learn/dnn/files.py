@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
+from momentvs import jsonfile
 from momentvs.errors import InputError
 
 __all__ = ["read_json"]
@@ -13,10 +13,7 @@ __all__ = ["read_json"]
 def read_json(path: Path, fmt: str, version: int, kind: str) -> dict:
     """A JSON object of format ``fmt``, refused (InputError naming ``path``) when unreadable,
     of another format, or of a version newer than ``version``."""
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: unreadable ({exc})") from None
+    doc = jsonfile.read_json(path)
     if not isinstance(doc, dict) or doc.get("format") != fmt:
         raise InputError(f"{path}: not a {fmt} {kind}")
     if int(doc.get("version", 0)) > version:

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from momentvs.errors import InputError
+from momentvs.jsonfile import read_json
 from momentvs.learn.function.config import CostWeights, TrainConfig, TrainResult
 from momentvs.learn.function.structure import MOMENTS, FunctionStructure, dof_index
 
@@ -104,10 +105,7 @@ def read_model(path) -> tuple[FunctionStructure, dict[str, np.ndarray], dict]:
         raise InputError(
             f"{path}: not a function-feature model (needs {CONFIG_FILE}, {WEIGHTS_FILE})"
         )
-    try:
-        meta = json.loads(cfg_p.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{cfg_p}: unreadable ({exc})") from None
+    meta = read_json(cfg_p)
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise InputError(f"{cfg_p}: not a {FORMAT} config")
     if meta.get("version", VERSION) != VERSION:
