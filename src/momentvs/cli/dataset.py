@@ -21,11 +21,8 @@ dataset_app = sub_app("Moment/pose data sets: generate, record, clean, split, in
 
 
 def _check_out(out: Path) -> None:
-    """--out must name a .npz file in an existing folder."""
-    if out.suffix != ".npz":
-        raise InputError(f"--out must name a .npz file, got {str(out)!r}")
-    if not out.parent.exists():
-        raise InputError(f"output folder does not exist: {out.parent}")
+    """--out must name a .npz file in an existing, writable folder."""
+    check_output_file(out, "--out", (".npz",))
 
 
 @contextmanager
