@@ -19,7 +19,8 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/run_all.py
+	$(BIN)/python benchmarks/run_all.py --out bench.json
+	$(BIN)/python figures/bench_table.py bench.json --out docs/bench.md
 
 figures: $(STAMP)
 	$(BIN)/python figures/convergence.py --out docs/convergence.md
