@@ -228,24 +228,12 @@ def _start_live_subprocess(srv, *extra):
     )  # fmt: skip
 
 
-def test_ctrl_c_stops_robot_and_watchdog_catches_dead_client():
+def test_watchdog_catches_dead_client():
+    """A client killed without a word (SIGKILL) leaves the stop to the server's watchdog; the
+    signals a client can answer are test_safety's."""
     srv = RobotServer(q0=Q_A, speed=2.0, watchdog_s=0.25, log=lambda m: None).start()
     try:
         proc = _start_live_subprocess(srv)
-        try:
-            assert wait(lambda: srv.commands > 20 and srv.moving, timeout=20)
-            proc.send_signal(signal.SIGINT)
-            out, err = _reap(proc)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.communicate()
-        assert proc.returncode == 0, err
-        s = json.loads(out)
-        assert s["stop_reason"] == "interrupted" and "Ctrl-C" in s["stop_detail"]
-        assert wait(lambda: _stopped(srv)) and srv.watchdog_trips == 0
-
-        proc = _start_live_subprocess(srv)  # now the client dies without a word
         try:
             assert wait(lambda: srv.moving, timeout=20)
             proc.kill()

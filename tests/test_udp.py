@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import socket
 import struct
+import sys
 import time
 
 import numpy as np
@@ -173,3 +174,19 @@ def test_link_framed_drops_late_and_duplicate():
         assert vals == [0.0, 2.0, 4.0]
         st = rx.stats
         assert (st.reordered, st.duplicates, st.lost) == (1, 1, 1)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SO_RXQ_OVFL is Linux's")
+def test_link_counts_the_kernels_drops():
+    with UDPLink(recv_count=6) as rx, UDPLink() as tx:
+        assert rx.stats.kernel_drops == 0 and rx.stats.as_dict()["kernel_drops"] == 0
+        rx.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1024)  # room for a few
+        for _ in range(200):
+            tx.send(np.zeros(6), to=rx.address)
+        while rx.recv(0.0) is not None:  # what was queued carries no drop count yet
+            pass
+        tx.send(np.ones(6), to=rx.address)
+        msg = rx.recv(1.0)
+        assert msg is not None and msg[0].values[0] == 1.0
+        assert 150 < rx.stats.kernel_drops < 200
+        assert rx.stats.accepted + rx.stats.kernel_drops == 201

@@ -7,6 +7,7 @@ Registered on the ``servo`` group by :mod:`momentvs.cli`.
 
 from __future__ import annotations
 
+import inspect
 import json
 import sys
 from pathlib import Path
@@ -26,7 +27,14 @@ from momentvs.cli.common import (
     profile_option,
     target_option,
 )
-from momentvs.cli.servo import gains_fields, pose_key
+from momentvs.cli.servo import (
+    EXIT_STATUS_HELP,
+    fence_box_option,
+    fence_fields,
+    gains_fields,
+    pose_key,
+    standoff_option,
+)
 from momentvs.errors import InputError
 
 __all__ = ["live_command"]
@@ -66,17 +74,24 @@ def live_command(
     fps: int = typer.Option(30, "--fps", help="camera frame rate (Hz)"),
     exposure: int = typer.Option(156, "--exposure", help="RealSense exposure (100 us units)"),
     white_balance: float = typer.Option(4600.0, "--white-balance", help="RealSense WB (K)"),
+    standoff: float = standoff_option(),
+    fence_box: str = fence_box_option(),
     out: Path = typer.Option(None, "--out", help="folder for log.csv, timing.csv, summary.json"),
     as_json: bool = typer.Option(False, "--json", help="print the summary as one JSON object"),
 ) -> None:
     """Servo live: camera frames in, robot commands out, in real time (thesis 3.3).
 
     A status line on stderr shows the loop rate, the median latency of each stage (capture,
-    features, control, send, frame to datagram, ms) and the feature error. Ctrl-C, target
-    loss, a stalled or failing camera or a robot fault stop the robot (zero velocity sent).
-    --json prints the `servo sim` summary object, plus "live": rate, latencies, link counters.
+    features, control, send, frame to datagram, ms) and the feature error. SIGINT (Ctrl-C),
+    SIGTERM, SIGHUP, target loss, a stalled or failing camera, a robot fault or the workspace
+    fence (--standoff above the target's plane, inside --fence-box; checked on the commanded
+    next pose, before it is sent) stop the robot: zero velocity sent, the summary printed. A
+    second signal gives up at once (zero velocity still sent). --json prints the `servo sim`
+    summary object, plus "live": rate, latencies, link counters, the signal.
     """
     from momentvs.experiments.live import LiveOptions, run_live, write_live_outputs
+    from momentvs.servo.live import ForcedStop
+    from momentvs.servo.loop import exit_code
 
     if pose is not None and initial is not None:
         raise InputError("give at most one of --initial and --pose")
@@ -85,8 +100,6 @@ def live_command(
         init = pose_key(pose)
     elif initial is not None:
         init = tuple(initial)
-    if max_invalid < 0 or not stall_timeout > 0:
-        raise InputError("need --stall-timeout > 0 and --max-invalid >= 0")
     check_output_dir(out)
     opts = LiveOptions(
         camera=camera, robot=robot, method=method, initial=init,
@@ -98,13 +111,20 @@ def live_command(
         state_timeout_s=state_timeout, connect_timeout_s=connect_timeout,
         stop_converged_s=stop_converged, preview=preview, status=not quiet, fps=fps,
         exposure=exposure, white_balance=white_balance, label=method,
+        **_fence(standoff, fence_box),
     )  # fmt: skip
-    res = run_live(opts)
+    try:
+        res = run_live(opts)
+    except ForcedStop as exc:
+        typer.echo(f"error: stopped at once by a second signal ({exc}); zero velocity sent, "
+                   "no summary", err=True)  # fmt: skip
+        raise typer.Exit(128 + exc.signum) from None
     files = write_live_outputs(res, out) if out is not None else []
     s = res["summary"]
+    code = exit_code(s["stop_reason"], _signum(s["live"]["signal"]))
     if as_json:
         sys.stdout.write(json.dumps(s) + "\n")
-        return
+        raise typer.Exit(code)
     lat = s["live"]["latency_ms"]["frame_to_datagram"]
     typer.echo(
         f"{s['method']} live ({camera} -> {robot}{', dry run' if dry_run else ''}): "
@@ -115,3 +135,19 @@ def live_command(
     typer.echo("final error: " + ", ".join(f"{k} {v:+.3f}" for k, v in s["final_error"].items()))
     for f in files:
         typer.echo(f"wrote {f}")
+    raise typer.Exit(code)
+
+
+def _fence(standoff, box) -> dict:
+    fields = fence_fields(standoff, box)
+    del fields["fence"]  # a live run is always fenced
+    return fields
+
+
+def _signum(name: str | None) -> int | None:
+    import signal
+
+    return None if name is None else int(getattr(signal, name))
+
+
+live_command.__doc__ = inspect.cleandoc(live_command.__doc__) + "\n\n" + EXIT_STATUS_HELP

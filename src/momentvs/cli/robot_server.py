@@ -1,18 +1,19 @@
 """``momentvs robot-server``: the simulated Denso controller behind UDP (thesis 3.3.3).
 
-The command only; the server is :class:`momentvs.io.robot_server.RobotServer`.
+The command only; the server is :class:`momentvs.io.robot_server.RobotServer`. SIGINT,
+SIGTERM and SIGHUP end it cleanly (the final counters printed).
 """
 
 from __future__ import annotations
 
 import json
-import math
+import signal
 import sys
 
 import typer
 
 from momentvs.cli.common import parse_numbers
-from momentvs.errors import InputError
+from momentvs.errors import check_number
 from momentvs.io.robot_server import RobotServer, describe, initial_joints, stderr_log
 from momentvs.io.udp import LOOPBACK
 
@@ -22,6 +23,9 @@ __all__ = ["robot_server_command"]
 def robot_server_command(
     listen: str = typer.Option(f"{LOOPBACK}:5005", "--listen", help="HOST:PORT to bind"),
     reply: str = typer.Option(None, "--reply", help="HOST:PORT for states (default: sender)"),
+    peer: str = typer.Option(
+        None, "--peer", help="the only client that may command, HOST:PORT (port 0: any port)"
+    ),
     speed: float = typer.Option(1.0, "--speed", help="simulated clock, K times real time"),
     duration: float = typer.Option(None, "--duration", help="wall seconds (default: Ctrl-C)"),
     command: str = typer.Option("joint", "--command", help="joint, cartesian or pose"),
@@ -40,12 +44,16 @@ def robot_server_command(
 
     Raw mode (default): each command is one datagram of 6 little-endian float64 (joint rates
     rad/s, camera screw m/s rad/s, or pose m rad), each reply the joint state (--state). Bad
-    datagrams are counted and logged; the server keeps running until Ctrl-C or --duration.
+    datagrams are counted and logged; the server keeps running until Ctrl-C, SIGTERM, SIGHUP
+    or --duration. One client commands: --peer, else the first to send a valid command (it
+    holds the arm until it has been silent for 1 s, simulated, with the arm at rest); others
+    are rejected (reason peer). A --listen address other than loopback warns. The counters
+    include the datagrams the kernel dropped (kernel_drops, Linux).
     """
     from momentvs.robot import vp6242
 
-    if duration is not None and not (duration > 0 and math.isfinite(duration)):
-        raise InputError(f"--duration must be > 0 s, got {duration}")
+    if duration is not None:
+        check_number(duration, "--duration", 0.0, 7 * 86400.0, unit="s")
     model = vp6242()
     q_start = initial_joints(
         model, pose, None if initial is None else parse_numbers(initial, "--initial", 6),
@@ -54,21 +62,41 @@ def robot_server_command(
     server = RobotServer(
         listen, reply, q0=q_start, model=model, command=command, framed=framed, state=state,
         speed=speed, watchdog_s=watchdog, state_rate_hz=state_rate, pose_time_s=pose_time,
-        log=(lambda m: None) if quiet else None,
+        peer=peer, log=_quiet_log if quiet else None,
     )  # fmt: skip
     if not quiet:
         stderr_log(describe(server))
+    old = {}
+    for name in ("SIGTERM", "SIGHUP"):  # end like Ctrl-C: the counters still printed
+        if hasattr(signal, name):
+            old[name] = signal.signal(getattr(signal, name), _interrupt)
     try:
         stats = server.serve(duration)
     except KeyboardInterrupt:
         stats = server.stats()
     finally:
         server.shutdown()
+        for name, handler in old.items():
+            signal.signal(getattr(signal, name), handler)
     if as_json:
         sys.stdout.write(json.dumps(stats) + "\n")
     elif not quiet:
+        rejected = ", ".join(f"{k} {v}" for k, v in sorted(stats["rejected"].items()))
+        drops = stats["kernel_drops"]
         stderr_log(
             f"stopped at t = {stats['t_s']:.3f} s: {stats['commands']} commands, "
-            f"{stats['rejected_total']} rejected {stats['rejected']}, "
-            f"{stats['watchdog_trips']} watchdog trips"
+            f"{stats['rejected_total']} rejected"
+            + (f" ({rejected})" if rejected else "")
+            + f", {stats['watchdog_trips']} watchdog trips, "
+            + ("kernel drops unknown" if drops is None else f"{drops} kernel drops")
         )
+
+
+def _quiet_log(message: str) -> None:
+    """--quiet: nothing but warnings."""
+    if message.startswith("warning:"):
+        stderr_log(message)
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt

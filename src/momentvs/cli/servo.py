@@ -8,6 +8,7 @@ line ``error: ...``. Progress bars go to stderr, so ``--json`` output on stdout 
 
 from __future__ import annotations
 
+import inspect
 import json
 import sys
 from pathlib import Path
@@ -26,6 +27,7 @@ from momentvs.cli.common import (
     method_option,
     moments_option,
     name_list,
+    numbers,
     parse_numbers,
     plane_option,
     profile_option,
@@ -36,7 +38,17 @@ from momentvs.cli.common import (
 from momentvs.errors import InputError
 from momentvs.setup.lab import POSES_MM_DEG
 
-__all__ = ["compare_command", "gains_fields", "pose_key", "servo_app", "tune_app"]
+__all__ = [
+    "EXIT_STATUS_HELP",
+    "compare_command",
+    "fence_box_option",
+    "fence_fields",
+    "gains_fields",
+    "pose_key",
+    "servo_app",
+    "standoff_option",
+    "tune_app",
+]
 
 servo_app = sub_app("Servo the simulated arm or free camera with a feature set (thesis 5.6).")
 tune_app = sub_app("Tune controller gains on simulated runs.")
@@ -75,6 +87,53 @@ def gains_fields(text: str | None) -> dict:
     if text.strip().lower() == "tuned":
         return {"gains": None, "tuned": True}
     return {"gains": parse_numbers(text, "--gains")}
+
+
+def standoff_option():
+    from momentvs.setup.lab import FENCE_STANDOFF_M
+
+    return typer.Option(
+        FENCE_STANDOFF_M * 1e3,
+        "--standoff",
+        help="fence: least height of the camera above the target's plane (mm)",
+    )
+
+
+def fence_box_option():
+    from momentvs.setup.lab import FENCE_BOX_M
+
+    text = ",".join(f"{v * 1e3:g}" for lohi in FENCE_BOX_M for v in lohi)
+    return typer.Option(
+        text,
+        "--fence-box",
+        parser=numbers("--fence-box", 6),
+        help="fence: camera box xmin,xmax,ymin,ymax,zmin,zmax (mm, world)",
+    )
+
+
+def fence_fields(standoff_mm: float, box_mm, fence: bool = True) -> dict:
+    """``--standoff`` (mm) and ``--fence-box`` (mm) -> the SimConfig / LiveOptions fields."""
+    b = tuple(box_mm)
+    if not all(b[i] < b[i + 1] for i in (0, 2, 4)):
+        raise InputError("--fence-box needs xmin < xmax, ymin < ymax, zmin < zmax (mm), got "
+                         + ",".join(f"{v:g}" for v in b))  # fmt: skip
+    box_m = tuple((b[i] / 1e3, b[i + 1] / 1e3) for i in (0, 2, 4))
+    return {"fence": fence, "standoff_m": standoff_mm / 1e3, "fence_box_m": box_m}
+
+
+#: The exit statuses of `servo sim` and `servo live` (servo.loop.EXIT_CODES), for --help.
+EXIT_STATUS_HELP = """Exit status:
+
+\b
+  0    ran to its end (--duration, --stop-converged, a recording's last frame)
+  2    bad input (one line error: ...), nothing ran
+  3    stopped: target lost, or a feature, L or velocity not finite
+  4    stopped by the workspace fence (--standoff, --fence-box)
+  5    stopped by the robot: joint limit, controller silent or refusing
+  6    stopped by the camera: failed, bad frames or stalled
+  128+N  stopped by signal N: 129 SIGHUP, 130 SIGINT (or the preview's q), 143 SIGTERM
+
+A run stopped with 3-6 never counts as converged."""
 
 
 def _base_config(**kw):
@@ -135,6 +194,9 @@ def sim_command(
     function_models: str = typer.Option(
         None, "--function-models", help="method function: DIR_X,DIR_Y of `train function`"
     ),
+    standoff: float = standoff_option(),
+    fence_box: str = fence_box_option(),
+    no_fence: bool = typer.Option(False, "--no-fence", help="no workspace fence"),
     out: Path = typer.Option(None, "--out", help="folder for PNGs, the CSV log and JSON"),
     as_json: bool = typer.Option(False, "--json", help="print the summary as one JSON object"),
 ) -> None:
@@ -143,9 +205,12 @@ def sim_command(
     --json prints {"method", "converged", "time_to_converge_s", "final_error": {"x_mm", ...},
     "metrics": {"pose_error": {dof: {"rms", "max", "std"}}, "velocity": {...}},
     "path_length_ratio", "iterations", "stop_reason", ...}. Velocity metrics are the camera
-    screw in mm/s and rad/s; pose errors desired - current in mm and deg.
+    screw in mm/s and rad/s; pose errors desired - current in mm and deg. The run stops (stop
+    reason fence) before a command would take the camera closer than --standoff to the
+    target's plane or out of --fence-box.
     """
     from momentvs.experiments.runs import run_sim, write_run_outputs
+    from momentvs.servo.loop import exit_code
 
     if (initial is None) == (pose is None):
         raise InputError("give exactly one of --initial x,y,z,rx,ry,rz or --pose A..E")
@@ -160,13 +225,15 @@ def sim_command(
         robot=robot, frames="exact" if exact else frames,
         gains=gains, seed=seed, label=label, interaction=interaction, plane=plane,
         moments=moments, function_models=_model_dirs(function_models),
+        **fence_fields(standoff, fence_box, not no_fence),
     )  # fmt: skip
     res = run_sim(cfg)
     files = write_run_outputs(res, out) if out is not None else []
     s = res.summary
+    code = exit_code(s["stop_reason"])
     if as_json:
         sys.stdout.write(json.dumps(s) + "\n")
-        return
+        raise typer.Exit(code)
     fe = s["final_error"]
     typer.echo(
         f"{s['method']} from {tuple(round(v, 2) for v in cfg.initial)} ({cfg.robot}, "
@@ -181,6 +248,10 @@ def sim_command(
     )
     for f in files:
         typer.echo(f"wrote {f}")
+    raise typer.Exit(code)
+
+
+sim_command.__doc__ = inspect.cleandoc(sim_command.__doc__) + "\n\n" + EXIT_STATUS_HELP
 
 
 def _print_compare(result: dict, methods, poses) -> None:

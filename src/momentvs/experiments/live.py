@@ -4,7 +4,10 @@
 (:func:`make_robot`: the simulated Denso, RoboDK or a controller over UDP,
 :mod:`momentvs.io`) and the camera (:func:`momentvs.io.cameras.open_camera`), measures the
 reference from a rendered desired view and runs the loop with the live runtime
-(:class:`momentvs.servo.live.LiveRunner`: pacing, timing, Ctrl-C, safe stop).
+(:class:`momentvs.servo.live.LiveRunner`: pacing, timing, signals, safe stop) inside the lab's
+workspace fence (:func:`momentvs.servo.build.lab_fence`, ``--standoff``, ``--fence-box``).
+Every numeric option is checked (finite, within its range) before anything is opened
+(:meth:`LiveOptions.check`).
 """
 
 from __future__ import annotations
@@ -15,14 +18,14 @@ import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from momentvs.errors import InputError
+from momentvs.errors import InputError, check_number
 from momentvs.experiments.methods import feature_set, plane_mode, template
-from momentvs.experiments.runs import SimConfig, summarize, with_tuned
+from momentvs.experiments.runs import SimConfig, check_fence, summarize, with_tuned
 from momentvs.geometry import pose_from_thesis, pose_to_thesis
 from momentvs.servo.adapters import SimDensoAdapter
 from momentvs.servo.build import LawSettings, desired_reference, joints_at, make_law
 from momentvs.servo.live import DryRobot, LiveRunner
-from momentvs.setup.lab import DESIRED_MM_DEG, POSES_MM_DEG
+from momentvs.setup.lab import DESIRED_MM_DEG, FENCE_BOX_M, FENCE_STANDOFF_M, POSES_MM_DEG
 
 __all__ = ["LiveOptions", "make_robot", "run_live", "write_live_outputs"]
 
@@ -33,7 +36,8 @@ class LiveOptions:
 
     ``camera``: realsense, opencv:N, frames:PATH or sim; ``robot``: udp://HOST:PORT, sim or
     robodk; ``initial`` (mm, deg) None starts where the robot is (sim: pose A); ``speed`` runs
-    the loop clock K times faster than real time.
+    the loop clock K times faster than real time; ``standoff_m`` and ``fence_box_m`` the
+    workspace fence (:class:`~momentvs.servo.loop.Fence`, world frame, m).
     """
 
     camera: str = "sim"
@@ -71,6 +75,32 @@ class LiveOptions:
     exposure: int = 156
     white_balance: float = 4600.0
     label: str = ""
+    standoff_m: float = FENCE_STANDOFF_M
+    fence_box_m: tuple[tuple[float, float], ...] = FENCE_BOX_M
+
+    def check(self) -> None:
+        """Raise InputError for a numeric option that is not finite or out of its range (the
+        method, poses, gains and scene are checked with the run's SimConfig)."""
+        c = check_number
+        c(self.duration_s, "--duration", 0.0, 3600.0, unit="s")
+        c(self.rate_hz, "--rate", 0.0, 1000.0, unit="Hz")
+        c(self.speed, "--speed", 0.0, 100.0)
+        c(self.state_timeout_s, "--state-timeout", 0.0, 60.0, unit="s")
+        c(self.connect_timeout_s, "--connect-timeout", 0.0, 600.0, unit="s")
+        c(self.stall_timeout_s, "--stall-timeout", 0.0, 60.0, unit="s")
+        c(self.max_invalid_frames, "--max-invalid", 0, 10000, lo_open=False, integer=True)
+        if self.stop_converged_s is not None:
+            c(self.stop_converged_s, "--stop-converged", 0.0, 3600.0, unit="s")
+        c(self.fps, "--fps", 1, 240, lo_open=False, integer=True, unit="Hz")
+        c(self.exposure, "--exposure", 1, 10000, lo_open=False, integer=True, unit="(100 us)")
+        c(self.white_balance, "--white-balance", 2800.0, 6500.0, lo_open=False, unit="K")
+        c(self.max_linear, "max_linear", 0.0, 10.0, unit="m/s")
+        c(self.max_angular, "max_angular", 0.0, 20.0, unit="rad/s")
+        c(self.seed, "seed", 0, 2**63 - 1, lo_open=False, integer=True)
+        for name in ("initial", "desired"):
+            v = getattr(self, name)
+            if v is not None and (len(v) != 6 or not all(math.isfinite(x) for x in v)):
+                raise InputError(f"--{name} must be six finite numbers (mm, deg)")
 
 
 def make_robot(opts: LiveOptions, clock, model):
@@ -105,7 +135,9 @@ def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
 
     ``source_factory(robot, intrinsics, clock)`` replaces the ``--camera`` source (tests);
     ``on_ready(pacer)`` is called before the loop starts. The loop stops safely (zero
-    velocity) on Ctrl-C, target loss, a stalled or failing camera, a robot fault, or the end.
+    velocity) on a signal (SIGINT, SIGTERM, SIGHUP; during the set-up too), target loss, a
+    stalled or failing camera, a robot fault, the workspace fence, or the end; the summary's
+    ``live.signal`` names the signal (:func:`momentvs.servo.loop.exit_code`).
     """
     from momentvs.camera import camera_preset
     from momentvs.io.cameras import GuardedSource, open_camera
@@ -120,12 +152,17 @@ def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
                     target=opts.target, profile=opts.profile, frames="render",
                     gains=opts.gains, seed=opts.seed, max_linear=opts.max_linear,
                     max_angular=opts.max_angular, interaction=opts.interaction,
-                    plane=opts.plane, tuned=opts.tuned, moments=opts.moments)  # fmt: skip
+                    plane=opts.plane, tuned=opts.tuned, moments=opts.moments,
+                    standoff_m=opts.standoff_m, fence_box_m=opts.fence_box_m)  # fmt: skip
+    opts.check()
     cfg.check()
     if cfg.tuned:
         cfg = with_tuned(cfg)
-    if not (opts.speed > 0 and math.isfinite(opts.speed)):
-        raise InputError(f"--speed must be a positive number, got {opts.speed}")
+    fence = check_fence(opts.standoff_m, opts.fence_box_m, opts.desired)
+    if opts.initial is not None and (why := fence.check(pose_from_thesis(*opts.initial))):
+        why = why.removeprefix("the camera would be ")
+        raise InputError(f"the initial pose is outside the workspace fence (there the camera "
+                         f"would be {why}); set --standoff or --fence-box")  # fmt: skip
     if plane_mode(opts.method, cfg.plane) == "true":
         raise InputError("--plane true needs the simulator's exact plane; live runs take "
                          "desired or dnn")  # fmt: skip
@@ -146,7 +183,8 @@ def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
                     raise InputError("a dry run sends nothing, so it cannot move the robot to "
                                      "--pose/--initial; leave them out")  # fmt: skip
                 print("moving the robot to the initial pose ...", file=sys.stderr, flush=True)
-                robot.move_to(q_start, rate_hz=opts.rate_hz)
+                robot.move_to(q_start, rate_hz=opts.rate_hz, fence=fence,
+                              should_stop=lambda: bool(runner.stop))  # fmt: skip
         if source_factory is not None:
             raw = source_factory(robot, K0, clock)
         else:
@@ -165,17 +203,16 @@ def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
         log = runner.run(
             fs, ref, law, pipe, duration_s=opts.duration_s, rate_hz=opts.rate_hz,
             stall_timeout_s=opts.stall_timeout_s, max_invalid_frames=opts.max_invalid_frames,
-            T_desired=Td, stop_on_converged=converged, on_ready=on_ready,
+            T_desired=Td, stop_on_converged=converged, on_ready=on_ready, fence=fence,
             # a fresh state after the set-up (its age would read as a fault)
             reconnect=None if link is None else lambda: robot.connect(opts.connect_timeout_s),
         )  # fmt: skip
     initial = opts.initial or tuple(float(x) for x in pose_to_thesis(log.T_world_cam[0]))
     summary = summarize(log, replace(cfg, initial=initial, robot=opts.robot,
                                      frames=opts.camera, label=opts.label))  # fmt: skip
-    stop = runner.stop_override()
-    if stop is not None:
-        summary["stop_reason"], summary["stop_detail"] = stop[0].value, stop[1]
     summary["live"] = {"camera": opts.camera, "speed": opts.speed, "dry_run": opts.dry_run,
+                       "fence": {"standoff_mm": fence.standoff_m * 1e3,
+                                 "box_mm": [[v * 1e3 for v in lohi] for lohi in fence.box_m]},
                        **runner.report(log)}  # fmt: skip
     return {"summary": summary, "log": log, "timing": runner.timing, "link": link}
 

@@ -25,12 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from momentvs.errors import InputError
+from momentvs.errors import InputError, check_number
 from momentvs.experiments.methods import PLANES, check_method, feature_set, template
 from momentvs.experiments.tuned import load_tuned
 from momentvs.geometry import pose_from_thesis
-from momentvs.servo.build import LawSettings, settings_of, simulated_loop
-from momentvs.servo.loop import ServoLog, ServoLoop
+from momentvs.servo.build import LawSettings, lab_fence, settings_of, simulated_loop
+from momentvs.servo.loop import FAULT_STOPS, ServoLog, ServoLoop, StopReason
 from momentvs.servo.metrics import (
     DOF_NAMES,
     converged,
@@ -38,7 +38,14 @@ from momentvs.servo.metrics import (
     path_length_ratio,
     time_to_converge,
 )
-from momentvs.setup.lab import DESIRED_MM_DEG, POSES_MM_DEG, TOL_DEG, TOL_MM
+from momentvs.setup.lab import (
+    DESIRED_MM_DEG,
+    FENCE_BOX_M,
+    FENCE_STANDOFF_M,
+    POSES_MM_DEG,
+    TOL_DEG,
+    TOL_MM,
+)
 from momentvs.vision.pipeline import MOMENT_MODES
 
 __all__ = [
@@ -51,6 +58,7 @@ __all__ = [
     "RunResult",
     "SimConfig",
     "build_loop",
+    "check_fence",
     "run_sim",
     "summarize",
     "velocity_mm_rad",
@@ -71,6 +79,8 @@ class SimConfig:
     ``initial`` and ``desired`` are (x, y, z mm, rx, ry, rz deg) camera poses in the world
     frame (target on the table at (307.5 mm, 0, 0)); ``gains`` None takes the set's defaults;
     ``frames`` "render" (RGB frames through the image pipeline) or "exact" (exact moments).
+    ``fence``: stop before the camera comes closer than ``standoff_m`` to the target's plane
+    or leaves ``fence_box_m`` (world frame, m; :class:`~momentvs.servo.loop.Fence`).
     """
 
     method: str = "liu"
@@ -94,6 +104,9 @@ class SimConfig:
     moments: str = "coverage"  # rendered frames: the pipeline's step 6, "coverage" or "binary"
     dnn_model: str | None = None  # method "dnn": a model folder (None: the shipped model)
     function_models: tuple[str, str] | None = None  # method "function": rx, ry model folders
+    fence: bool = True  # the workspace fence (setup.lab's defaults)
+    standoff_m: float = FENCE_STANDOFF_M
+    fence_box_m: tuple[tuple[float, float], ...] = FENCE_BOX_M
 
     def check(self) -> None:
         """Raise InputError for an option out of range."""
@@ -110,10 +123,8 @@ class SimConfig:
             raise InputError(f"moments must be binary or coverage, got {self.moments!r}")
         if self.plane is not None and self.plane not in PLANES:
             raise InputError(f"unknown plane {self.plane!r}; known: {', '.join(PLANES)}")
-        if not (self.duration_s > 0 and math.isfinite(self.duration_s)):
-            raise InputError(f"duration must be > 0 s, got {self.duration_s}")
-        if not (0 < self.rate_hz <= 1000):
-            raise InputError(f"rate must be in (0, 1000] Hz, got {self.rate_hz}")
+        check_number(self.duration_s, "--duration", 0.0, 3600.0, unit="s")
+        check_number(self.rate_hz, "--rate", 0.0, 1000.0, unit="Hz")
         k = len(template(self.method).features)
         if self.gains is not None:
             if len(self.gains) not in (1, k) or not all(
@@ -124,8 +135,23 @@ class SimConfig:
             raise InputError(
                 f"interaction must be current, desired or mean, got {self.interaction!r}"
             )
-        if not (self.max_linear > 0 and self.max_angular > 0):
-            raise InputError("velocity limits must be positive")
+        if not all(0 < v < math.inf for v in (self.max_linear, self.max_angular)):
+            raise InputError("velocity limits must be positive finite numbers")
+        if self.fence:
+            check_fence(self.standoff_m, self.fence_box_m, self.desired)
+
+
+def check_fence(standoff_m: float, box_m, desired_mm_deg):
+    """The lab's :class:`~momentvs.servo.loop.Fence` of these settings, refused (InputError)
+    when it is not a fence or the desired pose lies outside it."""
+    check_number(standoff_m * 1e3, "--standoff", 0.0, 1000.0, unit="mm")
+    fence = lab_fence(standoff_m, box_m)
+    why = fence.check(pose_from_thesis(*desired_mm_deg))
+    if why is not None:
+        why = why.removeprefix("the camera would be ")
+        raise InputError(f"the desired pose is outside the workspace fence (there the camera "
+                         f"would be {why}); set --standoff or --fence-box")  # fmt: skip
+    return fence
 
 
 @dataclass(eq=False)
@@ -173,6 +199,7 @@ def build_loop(cfg: SimConfig) -> tuple[ServoLoop, dict]:
         rendered=cfg.frames == "render", target=target, intrinsics=cfg.camera,
         profile=cfg.profile, seed=cfg.seed, moments=cfg.moments, rate_hz=cfg.rate_hz,
         unreachable_hint="try --robot free",
+        fence=lab_fence(cfg.standoff_m, cfg.fence_box_m) if cfg.fence else None,
     )  # fmt: skip
     return loop, ctx | {"settings": settings_of(loop)}
 
@@ -193,14 +220,20 @@ def velocity_mm_rad(log: ServoLog) -> np.ndarray:
 
 
 def summarize(log: ServoLog, cfg: SimConfig) -> dict:
-    """The ``servo sim --json`` object of a run (thesis 5.6's criterion and metrics)."""
+    """The ``servo sim --json`` object of a run (thesis 5.6's criterion and metrics).
+
+    A run stopped by a fault (:data:`~momentvs.servo.loop.FAULT_STOPS`: target lost, fence,
+    robot fault, camera failure, ...) did not reach its end: it is never ``converged`` and has
+    no ``time_to_converge_s``, whatever its last (perhaps stale) pose.
+    """
     pe = log.pose_error_mm_deg
     final = pe[-1]
-    ttc = time_to_converge(log.t, pe, TOL_MM, TOL_DEG)
+    fault = StopReason(log.stop_reason) in FAULT_STOPS
+    ttc = None if fault else time_to_converge(log.t, pe, TOL_MM, TOL_DEG)
     goal = pose_from_thesis(*cfg.desired)[:3, 3]
     return {
         "method": cfg.method,
-        "converged": bool(converged(final, TOL_MM, TOL_DEG)),
+        "converged": bool(converged(final, TOL_MM, TOL_DEG)) and not fault,
         "time_to_converge_s": ttc,
         "final_error": {k: float(x) for k, x in zip(ERR_KEYS, final, strict=True)},
         "metrics": {"pose_error": _metric_dict(pe), "velocity": _metric_dict(velocity_mm_rad(log))},

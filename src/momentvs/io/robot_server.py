@@ -22,6 +22,14 @@ A watchdog sets zero velocity when no valid command has arrived for ``watchdog_s
 seconds. The state goes back to the sender of each valid command, or to ``reply`` (and also
 every ``1 / state_rate_hz`` s when that is set). The simulated clock runs ``speed`` times faster
 than the wall clock.
+
+One client commands the arm: the configured ``peer`` (``--peer HOST:PORT``, port 0 for any
+port of that host), else the first sender of a valid command, which holds the arm until it
+has been silent for ``peer_release_s`` simulated seconds with the arm at rest (so a restarted
+client gets it back). A datagram from anyone else is rejected (reason ``peer``) before it is
+decoded: it neither moves the arm nor takes over the states. The counters also show the
+datagrams the kernel dropped for want of buffer (``kernel_drops``, Linux). A server bound to
+a non-loopback address warns (:attr:`RobotServer.warning`, logged when serving starts).
 """
 
 from __future__ import annotations
@@ -36,7 +44,7 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from momentvs.errors import InputError
+from momentvs.errors import InputError, check_number
 from momentvs.io.udp import (
     COMMAND_KINDS,
     LOOPBACK,
@@ -44,6 +52,7 @@ from momentvs.io.udp import (
     StateLayout,
     UDPLink,
     format_address,
+    is_loopback,
     parse_address,
 )
 
@@ -78,6 +87,12 @@ class RobotServer:
         Drive lag [s] of :class:`~momentvs.robot.SimArm`.
     state_rate_hz : float
         Also publish the state at this rate (0: only in reply to commands).
+    peer : (host, port) or str, optional
+        The only client that may command (port 0: any port of that host); default the first
+        sender of a valid command (module docstring).
+    peer_release_s : float
+        Simulated seconds of silence (the arm at rest) after which the first client's hold
+        lapses; ignored with ``peer``.
     log : callable (str) -> None, optional
         Where events go (default: stderr, prefixed ``robot-server:``).
     """
@@ -100,18 +115,25 @@ class RobotServer:
         max_angular: float = 1.0,
         pose_time_s: float = 1.0 / 30.0,
         state_rate_hz: float = 0.0,
+        peer=None,
+        peer_release_s: float = 1.0,
         log: Callable[[str], None] | None = None,
     ):
         from momentvs.robot import SimArm, vp6242
 
         if command not in COMMAND_KINDS:
             raise InputError(f"unknown command {command!r}; known: {', '.join(COMMAND_KINDS)}")
-        for name, v in (("speed", speed), ("watchdog", watchdog_s), ("physics rate", physics_hz),
-                        ("pose time", pose_time_s)):  # fmt: skip
-            if not (v > 0 and math.isfinite(v)):
-                raise InputError(f"{name} must be a positive number, got {v}")
-        if not (state_rate_hz >= 0 and math.isfinite(state_rate_hz)):
-            raise InputError(f"state rate must be >= 0 Hz, got {state_rate_hz}")
+        c = check_number
+        speed = c(speed, "--speed", 0.0, 100.0)
+        watchdog_s = c(watchdog_s, "--watchdog", 0.0, 10.0, unit="s")
+        pose_time_s = c(pose_time_s, "--pose-time", 0.0, 10.0, unit="s")
+        state_rate_hz = c(state_rate_hz, "--state-rate", 0.0, 1000.0, lo_open=False, unit="Hz")
+        physics_hz = c(physics_hz, "physics rate", 0.0, 1e5, unit="Hz")
+        tau = c(tau, "drive lag", 0.0, 10.0, lo_open=False, unit="s")
+        max_linear = c(max_linear, "max_linear", 0.0, 10.0, unit="m/s")
+        max_angular = c(max_angular, "max_angular", 0.0, 50.0, unit="rad/s")
+        self.peer_release_s = c(peer_release_s, "peer release", 0.0, 3600.0, unit="s")
+        self.peer = None if peer is None else _resolve(parse_address(peer), "--peer")
         self.model = model if model is not None else vp6242()
         q0 = self.model.q_home if q0 is None else np.asarray(q0, dtype=float)
         self.h = 1.0 / float(physics_hz)
@@ -127,6 +149,12 @@ class RobotServer:
         self.reply = None if reply is None else parse_address(reply)
         self.link = UDPLink(listen, framed=framed, recv_count=6, clock=lambda: self.arm.t)
         self._log = log if log is not None else stderr_log
+        host = self.address[0]
+        #: A warning when the server is reachable from other hosts (logged by :meth:`serve`).
+        self.warning = None if is_loopback(host) else (
+            f"warning: listening on {format_address(self.address)}, not a loopback address: "
+            "any host that reaches it can command the arm (give --peer HOST:PORT)"
+        )  # fmt: skip
         self.rejected = Counter()  # by reason, including "limit" and those of the link
         self.commands = 0  # valid commands applied
         self.watchdog_trips = 0
@@ -138,7 +166,7 @@ class RobotServer:
         self._held = np.zeros(6)
         self._t_valid = 0.0  # simulated time of the last valid command
         self._pose_due = 0.0  # pose mode: when the held pose should be reached
-        self._peer = None
+        self._peer = None  # the client that holds the arm (gets the states)
         self._debt = 0.0
         self._next_publish = 0.0
         self._stop = threading.Event()
@@ -176,8 +204,10 @@ class RobotServer:
             "lost": link["lost"],
             "reordered": link["reordered"],
             "duplicates": link["duplicates"],
+            "kernel_drops": link["kernel_drops"],
             "watchdog_trips": self.watchdog_trips,
             "replies": self.replies,
+            "peer": None if self._peer is None else format_address(self._peer),
             "slipped_s": self.slipped_s,
             "q_deg": np.degrees(self.arm.q).round(4).tolist(),
         }
@@ -234,6 +264,7 @@ class RobotServer:
             self.rejected[reason] += 1
             n = self.rejected[reason]
         if n <= 5 or n % 1000 == 0:
+            detail = detail if len(detail) <= 160 else detail[:157] + "..."
             self._log(f"rejected datagram ({reason}, #{n}): {detail}")
 
     def _validate(self, v: np.ndarray) -> str | None:
@@ -242,24 +273,52 @@ class RobotServer:
             over = np.abs(v) > self.model.qd_max * (1.0 + 1e-9)
             if np.any(over):
                 j = int(np.argmax(over))
-                return (f"joint {j + 1} rate {math.degrees(v[j]):.1f} deg/s exceeds "
-                        f"{math.degrees(self.model.qd_max[j]):.1f} deg/s")  # fmt: skip
+                return (f"joint {j + 1} rate {math.degrees(v[j]):.4g} deg/s exceeds "
+                        f"{math.degrees(self.model.qd_max[j]):.4g} deg/s")  # fmt: skip
         elif self.command == "cartesian":
-            lin, ang = float(np.linalg.norm(v[:3])), float(np.linalg.norm(v[3:]))
+            lin, ang = _norm(v[:3]), _norm(v[3:])
             if lin > self.max_linear or ang > self.max_angular:
-                return (f"speed {lin:.3f} m/s, {ang:.3f} rad/s exceeds {self.max_linear:g} m/s, "
-                        f"{self.max_angular:g} rad/s")  # fmt: skip
+                return (f"speed {lin:.4g} m/s, {ang:.4g} rad/s exceeds {self.max_linear:.4g} "
+                        f"m/s, {self.max_angular:.4g} rad/s")  # fmt: skip
         else:
             base = self.model.base[:3, 3]
-            dist = float(np.linalg.norm(v[:3] - base))
+            dist = _norm(v[:3] - base)
             if dist > _REACH_M:
-                return f"pose {dist:.3f} m from the base is beyond reach ({_REACH_M} m)"
-            if np.any(np.abs(v[3:]) > 4 * math.pi):
-                return "pose angles beyond +-4 pi rad"
+                return f"pose {dist:.4g} m from the base is beyond reach ({_REACH_M:g} m)"
+            big = np.abs(v[3:]) > 4 * math.pi
+            if np.any(big):
+                a = float(v[3 + int(np.argmax(big))])
+                return f"pose angle {a:.4g} rad beyond +-4 pi rad"
         return None
+
+    def holder(self) -> str | None:
+        """Who may command: ``HOST:PORT`` (``HOST (any port)``), or None while nobody holds
+        the arm."""
+        if self.peer is not None:
+            return f"{self.peer[0]} (any port)" if self.peer[1] == 0 else format_address(self.peer)
+        return None if self._peer is None else format_address(self._peer)
+
+    def _admit(self, addr) -> bool:
+        """Whether ``addr`` may command (module docstring: one client holds the arm)."""
+        if self.peer is not None:
+            return addr[0] == self.peer[0] and self.peer[1] in (0, addr[1])
+        if self._peer is None or addr == self._peer:
+            return True
+        idle = self.arm.t - self._t_valid
+        if not self.moving and idle > self.peer_release_s:
+            self._log(f"client {format_address(self._peer)} silent for {idle:.3g} s with the "
+                      f"arm at rest: the arm is free")  # fmt: skip
+            self._peer = None
+            return True
+        return False
 
     def handle(self, data: bytes, addr) -> bool:
         """Validate and apply one datagram from ``addr``; whether it was a valid command."""
+        if not self._admit(addr):  # not even decoded: another client's sequence numbers
+            self.link.stats.received += 1  # must not disturb the holder's
+            self._reject("peer", f"datagram from {format_address(addr)}; only "
+                                 f"{self.holder()} may command")  # fmt: skip
+            return False
         before = sum(self.link.stats.rejected.values())
         pkt = self.link.decode(data)
         if pkt is None:  # malformed (counted here), or late/duplicate (the link counts those)
@@ -279,7 +338,10 @@ class RobotServer:
         self._t_valid = self.arm.t
         self._pose_due = self.arm.t + self.pose_time_s
         self.commands += 1
-        self._peer = addr
+        if self._peer != addr:
+            if self._peer is None and self.peer is None:
+                self._log(f"client {format_address(addr)} holds the arm")
+            self._peer = addr
         self.send_state()
         return True
 
@@ -297,6 +359,8 @@ class RobotServer:
     def serve(self, duration_s: float | None = None) -> dict:
         """Run until :meth:`shutdown` or ``duration_s`` wall seconds; the final stats."""
         sock = self.link.sock
+        if self.warning:
+            self._log(self.warning)
         wall0 = last = time.perf_counter()
         poll = min(max(self.h / self.speed, 2e-4), 5e-3)
         import select
@@ -318,7 +382,7 @@ class RobotServer:
             last = now
             for _ in range(64):  # bounded: keep integrating under a flood
                 try:
-                    data, addr = sock.recvfrom(65536)
+                    data, addr = self.link.recv_datagram()
                 except (BlockingIOError, InterruptedError, ConnectionRefusedError):
                     break
                 try:
@@ -348,6 +412,22 @@ class RobotServer:
         self.shutdown()
 
 
+def _norm(v) -> float:
+    """The Euclidean norm without overflow (1e300 m/s is reported as such, not as inf)."""
+    m = float(np.max(np.abs(v)))
+    return m * float(np.linalg.norm(v / m)) if 0.0 < m < math.inf else m
+
+
+def _resolve(addr, what: str) -> tuple[str, int]:
+    """``(host, port)`` with the host as the dotted address datagrams come from."""
+    import socket
+
+    try:
+        return socket.gethostbyname(addr[0]), addr[1]
+    except OSError:
+        raise InputError(f"{what}: cannot resolve host {addr[0]!r}") from None
+
+
 def stderr_log(msg: str) -> None:
     """``robot-server: msg`` on stderr (the server's default log)."""
     sys.stderr.write(f"robot-server: {msg}\n")
@@ -358,9 +438,10 @@ def describe(server: RobotServer) -> str:
     """One line: where it listens, the protocol, the clock."""
     mode = "framed" if server.link.framed else "raw float64"
     reply = format_address(server.reply) if server.reply else "the sender"
+    who = f"only {server.holder()}" if server.peer is not None else "the first client"
     return (f"listening on udp://{format_address(server.address)} ({mode}, {server.command} "
-            f"commands, state {server.layout.spec} to {reply}); speed x{server.speed:g}, "
-            f"watchdog {server.watchdog_s:g} s")  # fmt: skip
+            f"commands from {who}, state {server.layout.spec} to {reply}); speed "
+            f"x{server.speed:g}, watchdog {server.watchdog_s:g} s")  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------------

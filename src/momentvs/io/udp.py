@@ -30,17 +30,21 @@ controller); a camera pose ``world <- camera`` (x, y, z [m], rx, ry, rz [rad], R
 (6); the joint state laid out by :class:`StateLayout` (``q``, ``q,qd`` or ``t,q,qd``).
 
 Addresses default to the loopback interface 127.0.0.1; a non-loopback host is used only when
-given explicitly.
+given explicitly (:func:`is_loopback` tells them apart). On Linux every link asks the kernel
+for its receive-queue drops (``SO_RXQ_OVFL``): datagrams the socket's buffer had no room for
+are counted in :attr:`LinkStats.kernel_drops` (None where the platform cannot tell).
 """
 
 from __future__ import annotations
 
 import enum
 import errno
+import ipaddress
 import math
 import select
 import socket
 import struct
+import sys
 import time
 import zlib
 from collections import Counter, deque
@@ -65,6 +69,7 @@ __all__ = [
     "StateLayout",
     "UDPLink",
     "format_address",
+    "is_loopback",
     "pack_framed",
     "pack_raw",
     "parse_address",
@@ -79,6 +84,10 @@ FRAME_HEADER = struct.Struct("<4sBBHId")  # magic, version, kind, count, seq, st
 _CRC = struct.Struct("<I")
 MAX_DATAGRAM = 65507  # largest UDP payload over IPv4
 MAX_DOUBLES = 256  # no message of ours is longer; anything above is "oversized"
+#: Linux's SO_RXQ_OVFL (asm-generic/socket.h; Python does not name it): a cmsg with the
+#: socket's drop count on every datagram received after a drop.
+_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if sys.platform.startswith("linux") else None)
+_DROPS = struct.Struct("=I")
 
 
 class Kind(enum.IntEnum):
@@ -141,6 +150,18 @@ def parse_address(text, default_host: str = LOOPBACK) -> tuple[str, int]:
 def format_address(addr) -> str:
     """``(host, port)`` -> ``"host:port"``."""
     return f"{addr[0]}:{addr[1]}"
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is a loopback address (127.0.0.0/8, ::1, ``localhost``); names are not
+    looked up, so any other name counts as not loopback."""
+    host = str(host).strip().strip("[]")
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 class SimClock:
@@ -295,6 +316,7 @@ class LinkStats:
     lost: int = 0
     reordered: int = 0
     duplicates: int = 0
+    kernel_drops: int | None = None  # datagrams the kernel dropped (receive buffer full)
 
     def as_dict(self) -> dict:
         return {
@@ -306,6 +328,7 @@ class LinkStats:
             "lost": self.lost,
             "reordered": self.reordered,
             "duplicates": self.duplicates,
+            "kernel_drops": self.kernel_drops,
         }
 
 
@@ -368,7 +391,8 @@ class UDPLink:
         Stamps of framed datagrams (default ``time.monotonic``).
 
     Every received datagram is counted in :attr:`stats`; a bad one is filed under its reason
-    and skipped, never raised. Use as a context manager, or call :meth:`close`.
+    and skipped, never raised; the kernel's drops are read with each datagram (Linux,
+    ``stats.kernel_drops``). Use as a context manager, or call :meth:`close`.
     """
 
     def __init__(
@@ -398,6 +422,14 @@ class UDPLink:
                 f"cannot bind UDP {format_address(self.local_request)}: {exc}"
             ) from None
         self.sock.setblocking(False)
+        self._cmsg = 0
+        if _SO_RXQ_OVFL is not None:
+            try:
+                self.sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+                self._cmsg = socket.CMSG_SPACE(_DROPS.size)
+                self.stats.kernel_drops = 0
+            except (OSError, AttributeError):  # not this kernel: the drops stay unknown (None)
+                pass
 
     @property
     def address(self) -> tuple[str, int]:
@@ -433,6 +465,18 @@ class UDPLink:
 
     # -- receiving ------------------------------------------------------------------------------
 
+    def recv_datagram(self) -> tuple[bytes, tuple]:
+        """One waiting datagram and its sender, as ``socket.recvfrom`` (BlockingIOError when
+        none waits), noting the kernel's drop count that comes with it."""
+        if not self._cmsg:
+            return self.sock.recvfrom(MAX_DATAGRAM + 1)
+        data, anc, _flags, addr = self.sock.recvmsg(MAX_DATAGRAM + 1, self._cmsg)
+        for level, kind, payload in anc:
+            if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(payload) >= 4:
+                drops = _DROPS.unpack_from(payload)[0]  # the socket's total so far
+                self.stats.kernel_drops = max(self.stats.kernel_drops, drops)
+        return data, addr
+
     def recv(self, timeout: float = 0.0) -> tuple[Packet, tuple[str, int]] | None:
         """The next valid message and its sender, waiting up to ``timeout`` s; None if none.
 
@@ -441,7 +485,7 @@ class UDPLink:
         deadline = time.perf_counter() + max(timeout, 0.0)
         while True:
             try:
-                data, addr = self.sock.recvfrom(MAX_DATAGRAM + 1)
+                data, addr = self.recv_datagram()
             except (BlockingIOError, InterruptedError):
                 left = deadline - time.perf_counter()
                 if left <= 0:

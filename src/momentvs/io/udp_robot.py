@@ -13,6 +13,8 @@ one non-blocking step (the data-set recorder moves the arm between poses with it
 A command that would drive a joint past a limit (within ``limit_margin``) is not sent: zero is
 sent instead and the state reports :attr:`StopReason.JOINT_LIMIT`; a controller silent for
 ``state_timeout_s`` (and for at least 3 steps in a row) gives :attr:`StopReason.ROBOT_FAULT`.
+The state timeout must be a finite number of seconds in (0, 60]: NaN, inf, zero or a negative
+one would turn that fault detection off, and is refused.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import time
 
 import numpy as np
 
-from momentvs.errors import InputError
+from momentvs.errors import InputError, check_number
 from momentvs.geometry import matrix_to_pose, se3_exp
 from momentvs.io.udp import (
     COMMAND_KINDS,
@@ -86,7 +88,8 @@ class UDPRobot:
         self.clock = clock if clock is not None else SimClock(1.0)
         self.link = UDPLink(local, remote, framed=framed, recv_count=self.layout.size,
                             clock=self.clock)  # fmt: skip
-        self.state_timeout_s = float(state_timeout_s)
+        self.state_timeout_s = check_number(state_timeout_s, "--state-timeout", 0.0, 60.0,
+                                            unit="s")  # fmt: skip
         self.dry_run = bool(dry_run)
         self.limit_margin = float(limit_margin)
         self.stop_repeats = int(stop_repeats)
@@ -320,20 +323,29 @@ class UDPRobot:
         qd_max_deg: float = 30.0,
         tol_deg: float = 0.05,
         timeout_s: float = 30.0,
+        fence=None,
+        should_stop=None,
     ) -> RobotState:
         """Drive the joints to ``q_target`` [rad] (joint mode only; loop time, paced).
 
         ``qd = clip(gain (q* - q))`` scaled to ``qd_max_deg``; stops at ``tol_deg`` or raises
-        InputError after ``timeout_s`` (zero velocity sent).
+        InputError after ``timeout_s`` (zero velocity sent). With a ``fence``
+        (:class:`~momentvs.servo.loop.Fence`) a step whose next joints would put the camera
+        outside it is not sent (zero velocity, InputError); ``should_stop()`` true (a signal)
+        ends the move early with zero velocity, without an error.
         """
+        from momentvs.robot import scale_to_limits
+
         if self.command != "joint":
             raise InputError("move_to needs joint commands (--command joint)")
         q_target = np.asarray(q_target, dtype=float)
-        period = 1.0 / rate_hz
+        period = 1.0 / check_number(rate_hz, "rate", 0.0, 1000.0, unit="Hz")
         t0 = self.clock()
         tick = t0
         qd_max = np.full(self.model.n, math.radians(qd_max_deg))
         while True:
+            if should_stop is not None and should_stop():
+                break
             self.poll()
             err = q_target - self.q
             if np.max(np.abs(err)) <= math.radians(tol_deg) and np.max(np.abs(self.qd)) < 1e-3:
@@ -341,6 +353,14 @@ class UDPRobot:
             if self.clock() - t0 > timeout_s:
                 self.stop()
                 raise InputError(f"could not reach the start joints within {timeout_s:g} s")
+            if fence is not None:
+                lim = np.minimum(qd_max, self.model.qd_max)
+                q_next = self.q + scale_to_limits(gain * err, lim) * period
+                why = fence.check(self.model.fkine(q_next))
+                if why is not None:
+                    self.stop()
+                    raise InputError(f"the move to the start would leave the workspace fence "
+                                     f"({why.removeprefix('the camera would be ')})")  # fmt: skip
             st = self.joint_step(q_target, gain=gain, qd_max=qd_max)
             if st.fault is not None:
                 raise InputError(f"cannot move to the start joints: {st.detail}")

@@ -7,7 +7,8 @@ here, from parts already built.
   (exact moments, or rendered frames through the pipeline);
 * :func:`joints_at`: the arm's joints at a camera pose, or the one "unreachable" InputError;
 * :func:`simulated_loop`: the simulator's parts (free camera or Denso, exact or rendered
-  frames) put together with the above.
+  frames) put together with the above;
+* :func:`lab_fence`: the workspace :class:`~.loop.Fence` of the lab (``setup.lab``'s defaults).
 
 Which feature set (and for learned sets, which models) is decided above this layer
 (:mod:`momentvs.experiments.methods`) and handed in.
@@ -29,7 +30,7 @@ from momentvs.servo.adapters import (
 )
 from momentvs.servo.interface import FeatureSet, Reference, View
 from momentvs.servo.law import IBVSLaw
-from momentvs.servo.loop import RobotAdapter, ServoLoop
+from momentvs.servo.loop import Fence, RobotAdapter, ServoLoop
 
 __all__ = [
     "LawSettings",
@@ -37,6 +38,7 @@ __all__ = [
     "desired_reference",
     "desired_views",
     "joints_at",
+    "lab_fence",
     "make_law",
     "settings_of",
     "sim_frames",
@@ -158,6 +160,16 @@ def desired_reference(fs: FeatureSet, T_desired, target, intrinsics, **kw) -> Re
     return fs.reference(desired_views(fs, T_desired, target, intrinsics, **kw))
 
 
+def lab_fence(standoff_m: float | None = None, box_m=None, T_world_target=None) -> Fence:
+    """The lab's workspace fence: ``setup.lab.FENCE_STANDOFF_M`` above the target's plane and
+    inside ``FENCE_BOX_M`` (the Table 3.2 box grown by 100 mm) unless given; the target at
+    ``TARGET_POSE`` unless given."""
+    from momentvs.setup.lab import FENCE_BOX_M, FENCE_STANDOFF_M
+
+    return Fence(FENCE_STANDOFF_M if standoff_m is None else standoff_m,
+                 FENCE_BOX_M if box_m is None else box_m, T_world_target)  # fmt: skip
+
+
 def build_loop(fs: FeatureSet, reference: Reference, law, robot: RobotAdapter, source,
                pipeline=None, **options) -> ServoLoop:  # fmt: skip
     """The :class:`~.loop.ServoLoop` of these parts; ``law`` an IBVSLaw (or a wrapper of
@@ -171,9 +183,11 @@ def simulated_loop(fs: FeatureSet, law: LawSettings, *, initial_mm_deg, desired_
                    robot: str = "denso", rendered: bool = True, target="pin",
                    intrinsics="d415-640x480", profile: str = "clean", seed: int = 0,
                    moments: str = "coverage", rate_hz: float = 30.0,
-                   unreachable_hint: str = "") -> tuple[ServoLoop, dict]:  # fmt: skip
+                   unreachable_hint: str = "",
+                   fence: Fence | None = None) -> tuple[ServoLoop, dict]:  # fmt: skip
     """A simulated run's loop, and ``{"intrinsics", "reference", "target"}`` it was built
-    from: the reference of the desired view, the robot at the initial pose, its frames."""
+    from: the reference of the desired view, the robot at the initial pose, its frames; with
+    ``fence`` (e.g. :func:`lab_fence`) the loop stops before leaving it."""
     from momentvs.camera import camera_preset
     from momentvs.sim.targets import load_target
 
@@ -184,5 +198,6 @@ def simulated_loop(fs: FeatureSet, law: LawSettings, *, initial_mm_deg, desired_
     ref = desired_reference(fs, Td, target, K, rendered=rendered, **scene)
     adapter = sim_robot(robot, initial_mm_deg, seed, unreachable_hint)
     source, pipe = sim_frames(adapter, target, K, rendered=rendered, **scene)
-    loop = build_loop(fs, ref, law, adapter, source, pipe, rate_hz=rate_hz, T_desired=Td)
+    loop = build_loop(fs, ref, law, adapter, source, pipe, rate_hz=rate_hz, T_desired=Td,
+                      fence=fence)  # fmt: skip
     return loop, {"intrinsics": K, "reference": ref, "target": target}

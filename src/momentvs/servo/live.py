@@ -2,12 +2,16 @@
 
 :class:`LiveRunner` runs a loop assembled by :func:`~.build.build_loop` in real time on a
 clock (``SimClock``, possibly sped up): :class:`Pacer` is its frame source, pacing the ticks,
-timing the capture, drawing a status line (and a preview window), and checking the stop flag
-that Ctrl-C (SIGINT) or the preview's ``q`` raise; :class:`TimedLaw` and :class:`TimedRobot`
-time the control law and note when each command went out (:class:`Timing`, PC 2's budget of
-thesis 3.3.3). Whatever ends the run (the duration, a stop of the loop, Ctrl-C, an exception),
-the robot gets zero velocity and the camera and link are closed. :class:`DryRobot` computes
-the commands of an in-process robot and moves nothing.
+timing the capture, drawing a status line (and a preview window), and checking the
+:class:`StopRequest` that a signal (SIGINT, SIGTERM, SIGHUP: Ctrl-C, systemd, docker, a closed
+terminal) or the preview's ``q`` raise; :class:`TimedLaw` and :class:`TimedRobot` time the
+control law and note when each command went out (:class:`Timing`, PC 2's budget of thesis
+3.3.3). The signal handlers are in place for the whole ``with LiveRunner(...)`` block, set-up
+included: the first signal asks for a stop (the loop ends at its next tick, the robot gets
+zero velocity and the run its summary), a second gives up at once (:class:`ForcedStop`, zero
+velocity still sent). Whatever ends the run (the duration, a stop of the loop, a signal, an
+exception), the robot gets zero velocity and the camera and link are closed.
+:class:`DryRobot` computes the commands of an in-process robot and moves nothing.
 
 The robot, the camera and their link come from outside (:mod:`momentvs.io`, assembled by
 :mod:`momentvs.experiments.live`).
@@ -32,9 +36,12 @@ from momentvs.servo.build import build_loop
 from momentvs.servo.loop import ServoLog, StopReason
 
 __all__ = [
+    "STOP_SIGNALS",
     "DryRobot",
+    "ForcedStop",
     "LiveRunner",
     "Pacer",
+    "StopRequest",
     "TimedLaw",
     "TimedRobot",
     "Timing",
@@ -48,6 +55,39 @@ def _warn(message: str) -> None:
 
 
 _STAGES = ("capture", "features", "control", "send", "frame_to_datagram")
+
+#: The signals that stop a live run safely (those this platform has).
+STOP_SIGNALS = tuple(
+    getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+
+
+class ForcedStop(KeyboardInterrupt):
+    """A second signal during a stop: the run gives up at once (zero velocity still sent)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+
+
+class StopRequest:
+    """Why the operator asked the live loop to stop: the first request wins (``cause``, and
+    ``signum`` when a signal asked)."""
+
+    def __init__(self):
+        self.cause: str | None = None
+        self.signum: int | None = None
+
+    def __call__(self, cause: str, signum: int | None = None) -> None:
+        if self.cause is None:
+            self.cause, self.signum = cause, signum
+
+    def __bool__(self) -> bool:
+        return self.cause is not None
+
+    @property
+    def signal_name(self) -> str | None:
+        return None if self.signum is None else signal.Signals(self.signum).name
 
 
 class Timing:
@@ -171,22 +211,30 @@ class DryRobot:
 
 class Pacer:
     """The frame source of the live loop: paces ticks on the (``--speed``) clock, times the
-    capture, checks the stop flag (Ctrl-C, preview 'q'), draws the status line and preview."""
+    capture, checks the :class:`StopRequest` (a signal, preview 'q'), draws the status line
+    and preview."""
 
-    def __init__(self, source, clock, period, timing, *, status=True, preview=False, link=None):
+    def __init__(self, source, clock, period, timing, *, status=True, preview=False, link=None,
+                 stop: StopRequest | None = None):  # fmt: skip
         self.source, self.clock, self.period, self.timing = source, clock, period, timing
         self.status, self.preview, self.link = status, preview, link
-        self.stop_cause: str | None = None
+        self.stop = stop if stop is not None else StopRequest()
         self._k = 0
         self._t0: float | None = None
         self._last_status = -math.inf
         self._tty = sys.stderr.isatty()
         self._wall_hist: list[float] = []
 
+    @property
+    def stop_cause(self) -> str | None:
+        return self.stop.cause
+
     def request_stop(self, cause: str) -> None:
-        self.stop_cause = cause
+        self.stop(cause)
 
     def __call__(self):
+        if self.stop:
+            raise StopIteration
         if self._t0 is None:
             self._t0 = self.clock()
         due = self._t0 + self._k * self.period
@@ -195,7 +243,7 @@ class Pacer:
             due = self.clock()
         self.clock.sleep_until(due)
         self._k += 1
-        if self.stop_cause is not None:
+        if self.stop:
             raise StopIteration
         w0 = time.perf_counter()
         frame = self.source()
@@ -237,6 +285,8 @@ class Pacer:
             line += f" | tx {s.sent} rx {s.accepted} bad {sum(s.rejected.values())}"
             if self.link.framed:
                 line += f" lost {s.lost}"
+            if s.kernel_drops:
+                line += f" dropped {s.kernel_drops}"
         return line
 
     def _print_status(self) -> None:
@@ -278,6 +328,9 @@ class LiveRunner:
     status, preview : bool
         Draw the status line on stderr; show the frames (needs a display).
 
+    Entering the block (in the main thread) installs the handlers of :data:`STOP_SIGNALS`
+    (restored on leaving): a signal during the set-up (connecting, moving to the start,
+    opening the camera) is kept in :attr:`stop` and the run then stops at its first tick.
     Set :attr:`source` (a frame source with ``close()``, e.g. :class:`~momentvs.io.cameras.
     GuardedSource`) as soon as it is open, then call :meth:`run`.
     """
@@ -288,20 +341,29 @@ class LiveRunner:
         self.timing = Timing()
         self.source = None
         self.pacer: Pacer | None = None
-        self._old_handler = None
+        self.stop = StopRequest()
+        self._old_handlers: dict = {}
+
+    def _on_signal(self, signum, frame) -> None:
+        if self.stop:  # a second request: give up at once (__exit__ still stops the robot)
+            raise ForcedStop(signum)
+        self.stop(f"interrupted ({signal.Signals(signum).name})", signum)
 
     def __enter__(self) -> LiveRunner:
+        if threading.current_thread() is threading.main_thread():
+            for sig in STOP_SIGNALS:
+                self._old_handlers[sig] = signal.signal(sig, self._on_signal)
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:
         if exc_type is not None:
             try:  # whatever happened, the robot gets zero velocity
                 self.robot.stop()
-            except Exception:
+            except BaseException:  # noqa: BLE001 - a ForcedStop too: the rest must run
                 pass
-        if self._old_handler is not None:
-            signal.signal(signal.SIGINT, self._old_handler)
-            self._old_handler = None
+        for sig, old in self._old_handlers.items():
+            signal.signal(sig, old)
+        self._old_handlers.clear()
         if self.pacer is not None:
             self.pacer.finish()
         if self.source is not None:
@@ -316,40 +378,42 @@ class LiveRunner:
         :attr:`source` for ``duration_s`` loop seconds.
 
         ``options`` are the loop's (stall_timeout_s, max_invalid_frames, T_desired,
-        stop_on_converged); ``reconnect()`` is called just before the start (a fresh robot
-        state after the set-up), then ``on_ready(pacer)``. Ctrl-C asks the loop to stop (a
-        second one raises KeyboardInterrupt at once).
+        stop_on_converged, fence); ``reconnect()`` is called just before the start (a fresh
+        robot state after the set-up), then ``on_ready(pacer)``. A stop request (a signal)
+        ends the loop at its next tick, before the frame is taken; the loop then sends zero
+        velocity. The log's stop is the real one (:meth:`stop_override`).
         """
         preview = self.preview and display_available()
         if self.preview and not preview:
             _warn("no display; running without the preview window")
         pacer = self.pacer = Pacer(self.source, self.clock, 1.0 / rate_hz, self.timing,
-                                   status=self.status, preview=preview, link=self.link)  # fmt: skip
+                                   status=self.status, preview=preview, link=self.link,
+                                   stop=self.stop)  # fmt: skip
         loop = build_loop(fs, reference, TimedLaw(law, self.timing),
                           TimedRobot(self.robot, self.timing), pacer, pipeline,
                           rate_hz=rate_hz, **options)  # fmt: skip
-        if threading.current_thread() is threading.main_thread():
-
-            def on_sigint(signum, frame):
-                if pacer.stop_cause is not None:  # second Ctrl-C: give up at once
-                    raise KeyboardInterrupt
-                pacer.request_stop("interrupted (Ctrl-C)")
-
-            self._old_handler = signal.signal(signal.SIGINT, on_sigint)
-        if reconnect is not None:
+        if reconnect is not None and not self.stop:
             reconnect()
         if on_ready is not None:
             on_ready(pacer)
-        return loop.run(duration_s)
+        log = loop.run(duration_s)
+        stop = self.stop_override(log)
+        if stop is not None:
+            log.stop_reason, log.stop_detail = stop
+            log.verdict[-1] = stop[0].value
+        return log
 
-    def stop_override(self) -> tuple[StopReason, str] | None:
-        """Why the run really ended when the loop saw only its source end: the camera's
-        fault (BAD_FRAME) or the operator (INTERRUPTED); None otherwise."""
+    def stop_override(self, log: ServoLog | None = None) -> tuple[StopReason, str] | None:
+        """Why the run really ended when the loop saw only its source end (or, without a
+        ``log``, whatever it saw): the camera's fault (BAD_FRAME) or the operator
+        (INTERRUPTED); None otherwise."""
+        if log is not None and log.stop_reason is not StopReason.SOURCE_ENDED:
+            return None
         fault = getattr(self.source, "fault", None)
         if fault is not None:
             return StopReason.BAD_FRAME, fault
-        if self.pacer is not None and self.pacer.stop_cause is not None:
-            return StopReason.INTERRUPTED, self.pacer.stop_cause
+        if self.stop:
+            return StopReason.INTERRUPTED, self.stop.cause
         return None
 
     def report(self, log: ServoLog) -> dict:
@@ -358,6 +422,7 @@ class LiveRunner:
         a = self.timing.array()
         wall = a[-1, 0] - a[0, 0] if len(a) > 1 else math.nan
         return {
+            "signal": self.stop.signal_name,
             "rate_hz_wall": float((len(a) - 1) / wall) if wall and wall > 0 else None,
             "latency_ms": self.timing.summary(),
             "link": None if self.link is None else self.link.stats.as_dict(),

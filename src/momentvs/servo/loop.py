@@ -15,8 +15,11 @@ Each tick of :class:`ServoLoop` (period ``1 / rate_hz``):
 The loop stops safely - zero velocity sent to the robot, a :class:`StopReason` and a one-line
 detail - when the target is lost (an invalid frame), a feature, interaction matrix or velocity
 is not finite, the robot reports a joint limit or another fault, the frame source stalls (no
-new frame for ``stall_timeout_s``) or ends; otherwise after ``duration_s``. Every tick is
-logged (:class:`ServoLog`).
+new frame for ``stall_timeout_s``) or ends, or when the command would take the camera out of
+the workspace :class:`Fence` (checked on the commanded next pose, before the command is sent);
+otherwise after ``duration_s``. Every tick is logged (:class:`ServoLog`). :func:`exit_code`
+turns the stop into the commands' exit status (:data:`EXIT_CODES`); a stop in
+:data:`FAULT_STOPS` never counts as converged.
 
 Nothing here is specific to simulation: time comes from the frames (the simulator's clock,
 or the camera's timestamps), and with ``realtime=True`` the loop paces itself to ``rate_hz`` on
@@ -38,7 +41,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from momentvs.errors import InputError
+from momentvs.errors import InputError, check_number
 from momentvs.moments import Moments
 from momentvs.servo.interface import FeatureSet, Reference, View
 from momentvs.servo.law import IBVSLaw
@@ -46,6 +49,9 @@ from momentvs.servo.metrics import pose_error_mm_deg
 from momentvs.vision.pipeline import Verdict
 
 __all__ = [
+    "EXIT_CODES",
+    "FAULT_STOPS",
+    "Fence",
     "Frame",
     "FrameSource",
     "RobotAdapter",
@@ -53,6 +59,7 @@ __all__ = [
     "ServoLog",
     "ServoLoop",
     "StopReason",
+    "exit_code",
 ]
 
 
@@ -68,7 +75,123 @@ class StopReason(enum.Enum):
     STALLED = "stalled_source"  # no new frame for stall_timeout_s
     SOURCE_ENDED = "source_ended"  # the frame source has no more frames
     BAD_FRAME = "bad_frame"  # the frame source returned garbage or failed (live runs)
-    INTERRUPTED = "interrupted"  # stopped by the operator (Ctrl-C, live runs)
+    INTERRUPTED = "interrupted"  # stopped by the operator (a signal, preview 'q'; live runs)
+    FENCE = "fence"  # the command would take the camera out of the workspace fence
+
+
+#: Stops that are faults: the run did not reach its end, so it never counts as converged.
+FAULT_STOPS = frozenset({
+    StopReason.TARGET_LOST, StopReason.NON_FINITE, StopReason.FENCE, StopReason.JOINT_LIMIT,
+    StopReason.ROBOT_FAULT, StopReason.STALLED, StopReason.BAD_FRAME,
+})  # fmt: skip
+
+#: Exit status of ``servo sim`` and ``servo live`` by stop reason (2 is bad input, exit before
+#: any run; an interrupted run exits 128 + the signal's number, 130 without a signal).
+EXIT_CODES: dict[StopReason, int] = {
+    StopReason.DURATION: 0, StopReason.CONVERGED: 0, StopReason.SOURCE_ENDED: 0,
+    StopReason.TARGET_LOST: 3, StopReason.NON_FINITE: 3,
+    StopReason.FENCE: 4,
+    StopReason.JOINT_LIMIT: 5, StopReason.ROBOT_FAULT: 5,
+    StopReason.BAD_FRAME: 6, StopReason.STALLED: 6,
+    StopReason.INTERRUPTED: 130,
+}  # fmt: skip
+
+
+def exit_code(reason, signum: int | None = None) -> int:
+    """The exit status of a run that stopped for ``reason`` (a :class:`StopReason` or its
+    value), :data:`EXIT_CODES`; an interruption by signal ``signum`` exits ``128 + signum``."""
+    reason = StopReason(reason)
+    if reason is StopReason.INTERRUPTED and signum is not None:
+        return 128 + int(signum)
+    return EXIT_CODES[reason]
+
+
+class Fence:
+    """The camera's workspace: at least ``standoff_m`` above the target's plane and, with
+    ``box_m``, inside a box of the world frame.
+
+    Parameters
+    ----------
+    standoff_m : float
+        Least height [m] of the camera's centre above the target's plane, on the side the
+        target faces (its +z: the table's up for the lab's target).
+    box_m : ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)), optional
+        Box [m] of the world frame the camera's centre must stay in.
+    T_world_target : (4, 4), optional
+        The target's pose (default :data:`momentvs.setup.lab.TARGET_POSE`).
+
+    :meth:`check` looks at the pose a command leads to, so the loop stops before the command
+    is sent. An arm's lag can carry it a few mm past the commanded pose: the stand-off is the
+    margin for that, and for the camera's body ahead of its optical centre.
+    """
+
+    def __init__(self, standoff_m: float, box_m=None, T_world_target=None):
+        self.standoff_m = check_number(standoff_m, "stand-off", 0.0, 10.0, unit="m")
+        if box_m is not None:
+            b = np.asarray(box_m, dtype=float)
+            if b.shape != (3, 2) or not np.all(np.isfinite(b)) or not np.all(b[:, 0] < b[:, 1]):
+                raise InputError(f"fence box must be finite (lo, hi) pairs for x, y, z with "
+                                 f"lo < hi, got {np.asarray(box_m).tolist()}")  # fmt: skip
+            box_m = tuple((float(lo), float(hi)) for lo, hi in b)
+        self.box_m = box_m
+        if T_world_target is None:
+            from momentvs.setup.lab import TARGET_POSE
+
+            T_world_target = TARGET_POSE
+        T = np.asarray(T_world_target, dtype=float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise InputError("fence: the target pose must be a finite 4x4 matrix")
+        self.T_world_target = T.copy()
+        n = T[:3, 2] / np.linalg.norm(T[:3, 2])
+        self._n = tuple(float(x) for x in n)
+        self._d0 = float(n @ T[:3, 3])
+
+    def __repr__(self) -> str:
+        return f"Fence(standoff_m={self.standoff_m:g}, box_m={self.box_m})"
+
+    def height(self, p) -> float:
+        """Height [m] of the point ``p`` (world) above the target's plane."""
+        n = self._n
+        return n[0] * p[0] + n[1] * p[1] + n[2] * p[2] - self._d0
+
+    @staticmethod
+    def _mm(x: float) -> str:
+        return f"{x * 1e3:.2f}" if abs(x) < 1e3 else f"{x * 1e3:.4g}"  # compact, never 300 digits
+
+    def breach(self, p) -> str | None:
+        """Why the camera's centre at ``p`` (world, m) is outside the fence, or None."""
+        h = self.height(p)
+        if not h >= self.standoff_m:  # NaN is outside too
+            return (f"{self._mm(h)} mm above the target's plane, under the stand-off "
+                    f"{self._mm(self.standoff_m)} mm")  # fmt: skip
+        if self.box_m is not None:
+            for axis, x, (lo, hi) in zip("xyz", p, self.box_m, strict=True):
+                if not lo <= x <= hi:
+                    return (f"{axis} {self._mm(x)} mm outside the fence box "
+                            f"[{self._mm(lo)}, {self._mm(hi)}] mm")  # fmt: skip
+        return None
+
+    def check(self, T_world_cam, v=None, dt: float = 0.0) -> str | None:
+        """Why the camera at ``T_world_cam``, moved by the camera screw ``v`` held ``dt`` s
+        (``T exp(v dt)``, the commanded next pose), would be outside the fence, or None."""
+        t = T_world_cam.tolist() if isinstance(T_world_cam, np.ndarray) else T_world_cam
+        if v is None or dt == 0.0:
+            p = (t[0][3], t[1][3], t[2][3])
+        else:  # the translation of T exp(v dt): p + R V(w dt) v dt (se3_exp), in floats
+            v = v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
+            vx, vy, vz, wx, wy, wz = (x * dt for x in v)
+            th2 = wx * wx + wy * wy + wz * wz
+            if th2 < 1e-12:
+                b, c = 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
+            else:
+                th = math.sqrt(th2)
+                b, c = (1.0 - math.cos(th)) / th2, (th - math.sin(th)) / (th2 * th)
+            ax, ay, az = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx
+            bx, by, bz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
+            u = (vx + b * ax + c * bx, vy + b * ay + c * by, vz + b * az + c * bz)
+            p = tuple(r[0] * u[0] + r[1] * u[1] + r[2] * u[2] + r[3] for r in t[:3])
+        why = self.breach(p)
+        return None if why is None else f"the camera would be {why}"
 
 
 @dataclass(frozen=True, eq=False)
@@ -245,6 +368,9 @@ class ServoLoop:
         Desired camera pose ``world <- camera``, for the logged pose error.
     stop_on_converged : (tol_mm, tol_deg, hold_s), optional
         Stop (CONVERGED) once the pose error has stayed within tolerance for ``hold_s``.
+    fence : Fence, optional
+        Stop (FENCE, zero velocity) before a command whose next pose ``T exp(v dt)`` would
+        leave the fence.
     """
 
     def __init__(
@@ -262,6 +388,7 @@ class ServoLoop:
         max_invalid_frames: int = 0,
         T_desired=None,
         stop_on_converged: tuple[float, float, float] | None = None,
+        fence: Fence | None = None,
     ):
         if not (rate_hz > 0 and math.isfinite(rate_hz)):
             raise InputError(f"rate must be a positive number of Hz, got {rate_hz}")
@@ -281,6 +408,9 @@ class ServoLoop:
         self.max_invalid = int(max_invalid_frames)
         self.T_desired = None if T_desired is None else np.asarray(T_desired, dtype=float)
         self.stop_on_converged = stop_on_converged
+        if fence is not None and not isinstance(fence, Fence):
+            raise InputError(f"fence must be a Fence, got {type(fence).__name__}")
+        self.fence = fence
 
     # -- one observation ------------------------------------------------------------------------
 
@@ -329,7 +459,7 @@ class ServoLoop:
         qd_log = np.full((N, nq), np.nan)
         c_log = np.full((N, 2), np.nan)
         verdicts: list[str] = []
-        fs, ref = self.feature_set, self.reference
+        fs, ref, fence = self.feature_set, self.reference, self.fence
         reason, detail = StopReason.DURATION, f"ran {n_ticks * dt:.3f} s"
         stop_verdict = "stop"
         last_t = -math.inf
@@ -397,6 +527,9 @@ class ServoLoop:
                 break
             if not np.all(np.isfinite(v)):
                 reason, detail = StopReason.NON_FINITE, "velocity not finite"
+                break
+            if fence is not None and (why := fence.check(st.T_world_cam, v, dt)) is not None:
+                reason, detail = StopReason.FENCE, why  # nothing sent; the stop row is zero
                 break
             verdicts.append("ok")
             v_log[i] = v

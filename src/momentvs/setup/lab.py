@@ -17,6 +17,9 @@ from momentvs.setup.reference import table
 __all__ = [
     "BOX_M",
     "DESIRED_MM_DEG",
+    "FENCE_BOX_M",
+    "FENCE_MARGIN_M",
+    "FENCE_STANDOFF_M",
     "POSES_MM_DEG",
     "RZ_RANGE_DEG",
     "TARGET_POSE",
@@ -40,6 +43,17 @@ BOX_M = tuple((lo / 1000.0, hi / 1000.0) for lo, hi in (_T32[k] for k in ("x_mm"
 RZ_RANGE_DEG = tuple(float(v) for v in _T32["rz_deg"])
 #: Thesis 5.6's convergence criterion: within 1 cm and 3 deg of the desired pose.
 TOL_MM, TOL_DEG = 10.0, 3.0
+#: The workspace fence of ``servo sim`` and ``servo live`` (:class:`momentvs.servo.loop.Fence`):
+#: the camera's centre stays 50 mm above the target's plane (room for the camera's body and
+#: mount ahead of its optical centre, and for the arm's lag), and inside the Table 3.2 box
+#: grown by 100 mm on every side: x 107.5-507.5 mm, y +-250 mm, z 50-600 mm. The runs of
+#: liu, tahri, chaumette, pbvs and dnn from poses A-E (100 s, free camera with exact moments
+#: and Denso with rendered frames) stay within x 243-369, y +-81, z 249-496 mm.
+FENCE_STANDOFF_M = 0.05
+FENCE_MARGIN_M = 0.10
+FENCE_BOX_M = tuple(
+    (round(lo - FENCE_MARGIN_M, 9), round(hi + FENCE_MARGIN_M, 9)) for lo, hi in BOX_M
+)
 
 
 def desired_pose() -> np.ndarray:
