@@ -112,3 +112,25 @@ def test_every_json_a_user_hands_in_is_read_by_one_careful_reader(tmp_path, text
                       (thesis_tables, path), (load_function_model, path.parent)):  # fmt: skip
         with pytest.raises(InputError, match=said):
             load(arg)
+
+
+@pytest.mark.parametrize(
+    "args, said",
+    [
+        (["tune", "gains", "--trials", "0"], "--trials"),
+        (["tune", "gains", "--low", "nan"], "--low"),
+        (["tune", "gains", "--low", "3"], "--low"),
+        (["dataset", "generate", "--n", "10", "--out", "{tmp}/d.npz", "--chunk-size", "0"],
+         "chunk size"),
+        (["features", "{tmp}/disc.png", "--camera", "d415-640x480", "--a-star", "nan"], "a_star"),
+    ],
+)  # fmt: skip
+def test_numeric_options_out_of_range_exit_2_with_one_line(tmp_path, args, said):
+    import cv2
+
+    disc = np.zeros((480, 640), np.uint8)
+    cv2.circle(disc, (320, 240), 40, 255, -1)
+    cv2.imwrite(str(tmp_path / "disc.png"), disc)
+    args = [a.format(tmp=tmp_path) for a in args]
+    _one_line_error(runner.invoke(app, args), said)
+    assert not (tmp_path / "d.npz").exists()

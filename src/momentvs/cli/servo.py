@@ -35,7 +35,7 @@ from momentvs.cli.common import (
     sub_app,
     target_option,
 )
-from momentvs.errors import InputError
+from momentvs.errors import InputError, check_number
 from momentvs.setup.lab import POSES_MM_DEG
 
 __all__ = [
@@ -401,6 +401,10 @@ def tune_gains_command(
         method=method, duration_s=duration, rate_hz=rate, robot=robot, frames=frames,
         profile=profile, interaction=interaction, plane=plane,
     )  # fmt: skip
+    if min(trials, train, test) < 1:
+        raise InputError("need --trials, --train and --test >= 1")
+    check_number(high, "--high", 0.0, 100.0, unit="1/s")
+    check_number(low, "--low", 0.0, high, hi_open=True, unit="1/s")
     prog, advance = _progress(trials, f"tune {method}")
     with prog:
         res = tune_gains(base, trials, train, test, seed, (low, high), progress=advance)

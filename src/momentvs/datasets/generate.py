@@ -425,8 +425,9 @@ def generate(
     out = Path(out)
     if workers < 1:
         raise InputError(f"--workers must be >= 1, got {workers}")
-    cfg = GenerateConfig(int(n), int(seed), camera, str(target), profile, mode,
-                         int(chunk_size or DEFAULT_CHUNK.get(mode, 2048)), moments)  # fmt: skip
+    chunk = DEFAULT_CHUNK.get(mode, 2048) if chunk_size is None else chunk_size
+    cfg = GenerateConfig(int(n), int(seed), camera, str(target), profile, mode, int(chunk),
+                         moments)  # fmt: skip
     tgt, _ = _check_config(cfg)
     if not out.parent.is_dir():
         raise InputError(f"output folder does not exist: {out.parent}")
