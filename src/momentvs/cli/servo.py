@@ -169,6 +169,17 @@ def _progress(total: int, label: str, quiet: bool = False):
     return prog, advance
 
 
+def _check_viz_outputs(rerun, video) -> None:
+    """Refuse bad --rerun / --video paths (and a missing rerun-sdk) before a run."""
+    check_output_file(rerun, "--rerun", (".rrd",))
+    check_output_file(video, "--video", (".mp4",))
+    if rerun is not None:
+        import importlib.util
+
+        if importlib.util.find_spec("rerun") is None:
+            raise InputError("--rerun needs rerun-sdk: pip install 'momentvs[viz]'")
+
+
 _FRAMES_HELP = "render: RGB frames through the image pipeline; exact: exact moments, no pixels"
 
 
@@ -198,6 +209,12 @@ def sim_command(
     fence_box: str = fence_box_option(),
     no_fence: bool = typer.Option(False, "--no-fence", help="no workspace fence"),
     out: Path = typer.Option(None, "--out", help="folder for PNGs, the CSV log and JSON"),
+    rerun: Path = typer.Option(
+        None, "--rerun", help="write a Rerun recording FILE.rrd (needs the viz extra)"
+    ),
+    video: Path = typer.Option(
+        None, "--video", help="write FILE.mp4: camera view with overlays beside the path"
+    ),
     as_json: bool = typer.Option(False, "--json", help="print the summary as one JSON object"),
 ) -> None:
     """Simulate one servo run and print its summary.
@@ -207,7 +224,9 @@ def sim_command(
     "path_length_ratio", "iterations", "stop_reason", ...}. Velocity metrics are the camera
     screw in mm/s and rad/s; pose errors desired - current in mm and deg. The run stops (stop
     reason fence) before a command would take the camera closer than --standoff to the
-    target's plane or out of --fence-box.
+    target's plane or out of --fence-box. --video writes one frame per control step (the
+    re-rendered camera view, W x H, beside an H x H trajectory panel); --rerun a recording
+    to open with ``rerun FILE.rrd`` (camera views at 300 steps at most).
     """
     from momentvs.experiments.runs import run_sim, write_run_outputs
     from momentvs.servo.loop import exit_code
@@ -219,6 +238,7 @@ def sim_command(
     else:
         init, label = initial, method
     check_output_dir(out)
+    _check_viz_outputs(rerun, video)
     cfg = _base_config(
         method=method, initial=tuple(init), desired=tuple(desired),
         duration_s=duration, rate_hz=rate, camera=camera, target=target, profile=profile,
@@ -228,7 +248,7 @@ def sim_command(
         **fence_fields(standoff, fence_box, not no_fence),
     )  # fmt: skip
     res = run_sim(cfg)
-    files = write_run_outputs(res, out) if out is not None else []
+    files = write_run_outputs(res, out, rerun=rerun, video=video)
     s = res.summary
     code = exit_code(s["stop_reason"])
     if as_json:
@@ -315,7 +335,8 @@ def compare_command(
     """Run methods from the Table 5.10 poses (or N random ones) and compare them.
 
     Prints Tables 5.12-5.14-shaped tables with the thesis' Liu figures beside ours; with --out
-    writes every run's figures, CSV and JSON, trajectory comparisons and report.md. With
+    writes every run's figures, CSV and JSON, trajectory comparisons, report.md and report.html
+    (one self-contained file, figures embedded). With
     --random N: the success rate (Wilson 95 % interval), median time to converge and final
     error per method over N poses of the Table 3.2 distribution.
     """
@@ -362,6 +383,7 @@ def compare_command(
         _print_compare(result, ms, ps)
         if out is not None:
             typer.echo(f"wrote {result['report']}")
+            typer.echo(f"wrote {result['report_html']}")
 
 
 @tune_app.command("gains")

@@ -1,8 +1,9 @@
 """The comparison of thesis 5.6: methods x initial poses (Table 5.10), Tables 5.12-5.14.
 
 :func:`compare` runs every method from every pose (:func:`~.runs.run_sim`), writes each run's
-outputs, a trajectory figure per pose and a Markdown report (:func:`markdown_report`) whose
-tables (:func:`comparison_tables`) put the thesis' measured Liu figure beside ours.
+outputs, a trajectory figure per pose, a Markdown report (:func:`markdown_report`) whose
+tables (:func:`comparison_tables`) put the thesis' measured Liu figure beside ours, and the
+same as one self-contained report.html (:mod:`momentvs.viz.report_html`).
 """
 
 from __future__ import annotations
@@ -71,6 +72,11 @@ def compare(
                 plots.plot_trajectory(out / f"trajectory_{p}.png", pos, goal, f"Initial pose {p}")
         report = out / "report.md"
         report.write_text(markdown_report(result, methods, poses))
+        from momentvs.viz.report_html import write_html_report
+
+        result["report_html"] = str(
+            write_html_report(result, methods, poses, out, tables, fmt_number)
+        )
         (out / "compare.json").write_text(json.dumps(result, indent=1) + "\n")
         result["report"] = str(report)
     return result

@@ -260,15 +260,29 @@ def run_sim(cfg: SimConfig, progress: Callable[[float], None] | None = None) -> 
     return RunResult(cfg, log, summary, ctx)
 
 
-def write_run_outputs(res: RunResult, out, prefix: str = "") -> list[Path]:
-    """PNGs (trajectory, pose error, normalized velocity, centroid path), CSV log, JSON."""
+def write_run_outputs(res: RunResult, out, prefix: str = "", rerun=None, video=None) -> list[Path]:
+    """PNGs (trajectory, pose error, normalized velocity, centroid path), CSV log, JSON in
+    ``out`` (None: none of them); ``rerun``: a Rerun recording (.rrd) there,
+    ``video``: an MP4 there (:mod:`momentvs.viz.rerun_log`, :mod:`momentvs.viz.video`)."""
+    extra: list[Path] = []
+    if video is not None:
+        from momentvs.viz.video import write_video
+
+        extra.append(write_video(res, video))
+    if rerun is not None:
+        from momentvs.viz.rerun_log import write_rerun
+
+        extra.append(write_rerun(res, rerun))
+    if out is None:
+        return extra
     from momentvs.viz import plots
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     log, cfg = res.log, res.config
     name = cfg.label or cfg.method
-    goal = pose_from_thesis(*cfg.desired)[:3, 3]
+    goal_T = pose_from_thesis(*cfg.desired)
+    goal = goal_T[:3, 3]
     files = [
         plots.plot_trajectory(
             out / f"{prefix}trajectory.png", {name: log.positions}, goal, f"Trajectory: {name}"
@@ -287,6 +301,11 @@ def write_run_outputs(res: RunResult, out, prefix: str = "") -> list[Path]:
         desired = None
         if ref is not None and "xg" in log.feature_names:
             desired = ref.s[list(log.feature_names).index("xg") :][:2]
+        elif res.extra.get("target") is not None:
+            from momentvs.sim.truth import camera_from_target, exact_moments
+
+            view = exact_moments(camera_from_target(goal_T), res.extra["target"], order=1)
+            desired = np.array([float(view.moments.xg), float(view.moments.yg)])
         files.append(
             plots.plot_centroid_path(
                 out / f"{prefix}centroid.png", c, desired, res.extra.get("intrinsics"),
@@ -297,4 +316,4 @@ def write_run_outputs(res: RunResult, out, prefix: str = "") -> list[Path]:
     p = out / f"{prefix}summary.json"
     p.write_text(json.dumps(res.summary, indent=1) + "\n")
     files.append(p)
-    return files
+    return files + extra

@@ -45,13 +45,24 @@ def plot_trajectory(path, positions_m: dict, goal_m=None, title="Camera trajecto
     plt = _pyplot()
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
-    for label, p in positions_m.items():
+    allp = []
+    for i, (label, p) in enumerate(positions_m.items()):
         p = _check(f"positions {label!r}", p, 3) * 1000.0
-        ax.plot(p[:, 0], p[:, 1], p[:, 2], label=label)
-        ax.scatter(*p[0], marker="o", s=20)
+        (line,) = ax.plot(p[:, 0], p[:, 1], p[:, 2], label=label)
+        ax.scatter(*p[0], marker="o", s=20, color=line.get_color(),
+                   label="start" if i == 0 else None)  # fmt: skip
+        allp.append(p)
     if goal_m is not None:
         g = np.asarray(goal_m, dtype=float) * 1000.0
         ax.scatter(*g, marker="*", s=80, color="k", label="desired")
+        allp.append(g[None])
+    allp = np.vstack(allp)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    mid, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1.0)
+    ax.set_xlim(mid[0] - half, mid[0] + half)  # equal axes: one scale in x, y and z
+    ax.set_ylim(mid[1] - half, mid[1] + half)
+    ax.set_zlim(mid[2] - half, mid[2] + half)
+    ax.set_box_aspect((1, 1, 1))
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_zlabel("z (mm)")
@@ -87,7 +98,7 @@ def plot_normalized_velocity(path, t_s, velocity, title="Normalized velocity") -
     for i, n in enumerate(("vx", "vy", "vz", "wx", "wy", "wz")):
         ax.plot(t, vn[:, i], label=n)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("v / order(v[0])")
+    ax.set_ylabel("v / order(v(0)), eqs. 5.7-5.8 (unitless)")
     ax.set_title(title)
     ax.legend(ncol=3)
     return _save(fig, path)
@@ -105,6 +116,9 @@ def plot_centroid_path(path, xg_yg, desired=None, intrinsics=None, title="Centro
     fig, ax = plt.subplots(figsize=(5, 4))
     ax.plot(c[:, 0], c[:, 1], "-", label="centroid")
     ax.plot(*c[0], "o", label="start")
+    if intrinsics is not None and intrinsics.width and intrinsics.height:
+        w, h = intrinsics.width, intrinsics.height
+        ax.plot([0, w, w, 0, 0], [0, 0, h, h, 0], "k-", linewidth=0.8, label="image border")
     if desired is not None:
         ax.plot(*np.asarray(desired, dtype=float), "k*", markersize=10, label="desired")
     ax.invert_yaxis()  # image y points down
