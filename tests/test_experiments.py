@@ -10,12 +10,12 @@ from typer.testing import CliRunner
 
 from momentvs.cli import app
 from momentvs.errors import InputError
-from momentvs.experiments.compare import fmt_number
 from momentvs.experiments.montecarlo import random_initial_poses, wilson_interval
 from momentvs.experiments.runs import POSES_MM_DEG, SimConfig, build_loop, run_sim, with_tuned
 from momentvs.experiments.tuned import load_tuned, save_tuned
 from momentvs.servo.metrics import dof_metrics
 from momentvs.setup.reference import servo_metrics
+from momentvs.viz.cells import fmt_number
 
 runner = CliRunner()
 FAST = ["--robot", "free", "--exact", "--rate", "10"]

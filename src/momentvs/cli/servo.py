@@ -278,7 +278,7 @@ def _print_compare(result: dict, methods, poses) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from momentvs.experiments.compare import fmt_number as _fmt
+    from momentvs.viz.cells import fmt_number as _fmt
 
     console = Console(width=max(Console().width, 60 + 12 * len(methods)))
     for p in poses:

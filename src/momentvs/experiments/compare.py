@@ -9,19 +9,19 @@ same as one self-contained report.html (:mod:`momentvs.viz.report_html`).
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable
 from dataclasses import asdict, replace
 from pathlib import Path
 
 from momentvs.errors import InputError
 from momentvs.experiments.methods import check_method
-from momentvs.experiments.runs import ERR_KEYS, RunResult, SimConfig, run_sim, write_run_outputs
+from momentvs.experiments.runs import RunResult, SimConfig, run_sim, write_run_outputs
 from momentvs.geometry import pose_from_thesis
 from momentvs.servo.metrics import DOF_NAMES
 from momentvs.setup.lab import POSES_MM_DEG
+from momentvs.viz.cells import convergence_cell, fmt_number
 
-__all__ = ["compare", "comparison_tables", "fmt_number", "markdown_report"]
+__all__ = ["compare", "comparison_tables", "markdown_report"]
 
 
 def compare(
@@ -74,9 +74,7 @@ def compare(
         report.write_text(markdown_report(result, methods, poses))
         from momentvs.viz.report_html import write_html_report
 
-        result["report_html"] = str(
-            write_html_report(result, methods, poses, out, tables, fmt_number)
-        )
+        result["report_html"] = str(write_html_report(result, methods, poses, out, tables))
         (out / "compare.json").write_text(json.dumps(result, indent=1) + "\n")
         result["report"] = str(report)
     return result
@@ -105,15 +103,6 @@ def comparison_tables(runs: dict, tables: dict | None) -> dict:
     return out
 
 
-def fmt_number(x) -> str:
-    """A table cell: 3 decimals, small values in scientific notation, None as n/a."""
-    if x is None:
-        return "n/a"
-    if isinstance(x, float) and not math.isfinite(x):
-        return str(x)
-    return f"{x:.3f}" if abs(x) >= 0.01 or x == 0 else f"{x:.2e}"
-
-
 def markdown_report(result: dict, methods, poses) -> str:
     """The comparison as Markdown: convergence, then one Table 5.12-5.14-shaped table a pose."""
     base = result["config"]
@@ -132,19 +121,7 @@ def markdown_report(result: dict, methods, poses) -> str:
         "|---|" + "---|" * len(methods),
     ]
     for p in poses:
-        cells = []
-        for m in methods:
-            s = result["runs"][p][m]
-            if "error" in s:
-                cells.append("not run: " + s["error"].split(";")[0])
-                continue
-            ttc = s["time_to_converge_s"]
-            fe = s["final_error"]
-            et = max(abs(fe[k]) for k in ERR_KEYS[:3])
-            er = max(abs(fe[k]) for k in ERR_KEYS[3:])
-            state = f"yes, {ttc:.1f} s" if s["converged"] else "no"
-            stop = "" if s["stop_reason"] == "duration" else f", stopped: {s['stop_reason']}"
-            cells.append(f"{state} (final {et:.1f} mm, {er:.2f} deg{stop})")
+        cells = [convergence_cell(result["runs"][p][m]) for m in methods]
         lines.append(f"| {p} | " + " | ".join(cells) + " |")
     lines.append("")
     for p in poses:

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import base64
 import html
-import math
 from pathlib import Path
+
+from momentvs.viz.cells import convergence_cell, fmt_number
 
 __all__ = ["html_report", "write_html_report"]
 
@@ -24,7 +25,6 @@ _UNITS = {
     ("velocity", "rx"): "rad/s", ("velocity", "ry"): "rad/s", ("velocity", "rz"): "rad/s",
 }  # fmt: skip
 
-_ERR_KEYS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")  # summary's final_error
 _STYLE = (
     "body{font-family:sans-serif;margin:1.5em;max-width:1200px}"
     "table{border-collapse:collapse;margin:0.5em 0 1.5em}"
@@ -58,19 +58,10 @@ def _thesis(tables, p, data, dof, j, who):
     return None if v is None else v[j]
 
 
-def _fmt(x) -> str:
-    """A table cell: 3 decimals, small values in scientific notation, None as n/a."""
-    if x is None:
-        return "n/a"
-    if isinstance(x, float) and not math.isfinite(x):
-        return str(x)
-    return f"{x:.3f}" if abs(x) >= 0.01 or x == 0 else f"{x:.2e}"
-
-
-def html_report(result: dict, methods, poses, out, tables=None, fmt_number=_fmt) -> str:
+def html_report(result: dict, methods, poses, out, tables=None) -> str:
     """The HTML text of a :func:`momentvs.experiments.compare.compare` result whose figures
     lie in ``out`` (trajectory_<pose>.png, <pose>_<method>/*.png); ``tables``: the thesis'
-    :func:`~momentvs.setup.reference.servo_metrics`; ``fmt_number`` formats a cell."""
+    :func:`~momentvs.setup.reference.servo_metrics`."""
     from momentvs.setup.lab import POSES_MM_DEG
 
     out = Path(out)
@@ -95,19 +86,7 @@ def html_report(result: dict, methods, poses, out, tables=None, fmt_number=_fmt)
         _row(["pose", *methods], head=True),
     ]
     for p in poses:
-        cells = []
-        for m in methods:
-            s = result["runs"][p][m]
-            if "error" in s:
-                cells.append("not run: " + s["error"].split(";")[0])
-                continue
-            fe = s["final_error"]
-            et = max(abs(fe[k]) for k in _ERR_KEYS[:3])
-            er = max(abs(fe[k]) for k in _ERR_KEYS[3:])
-            ttc = s["time_to_converge_s"]
-            state = f"yes, {ttc:.1f} s" if s["converged"] else "no"
-            stop = "" if s["stop_reason"] == "duration" else f", stopped: {s['stop_reason']}"
-            cells.append(f"{state} (final {et:.1f} mm, {er:.2f} deg{stop})")
+        cells = [convergence_cell(result["runs"][p][m]) for m in methods]
         h.append(_row([p, *cells], left=len(methods) + 1))
     h.append("</table>")
     for p in poses:
@@ -136,9 +115,9 @@ def html_report(result: dict, methods, poses, out, tables=None, fmt_number=_fmt)
     return "\n".join(h) + "\n"
 
 
-def write_html_report(result: dict, methods, poses, out, tables=None, fmt_number=_fmt) -> Path:
+def write_html_report(result: dict, methods, poses, out, tables=None) -> Path:
     """Write ``out/report.html`` (:func:`html_report`)."""
     p = Path(out) / "report.html"
-    text = html_report(result, methods, poses, out, tables, fmt_number)
+    text = html_report(result, methods, poses, out, tables)
     p.write_text(text, encoding="utf-8")
     return p
