@@ -12,9 +12,7 @@ import select
 import signal
 import socket
 import subprocess
-import sys
 import threading
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -26,6 +24,9 @@ from momentvs.io.robot_server import RobotServer, initial_joints
 from momentvs.robot import vp6242
 from momentvs.servo.loop import Frame
 
+from .procs import cli, reap
+from .procs import wait as _wait
+
 SPEED = 10.0
 Q_A = initial_joints(vp6242(), "A")
 # a generous state timeout (loop seconds): a loaded test host must not read as a robot fault
@@ -33,31 +34,11 @@ BASE = LiveOptions(camera="sim", method="pbvs", speed=SPEED, duration_s=8.0, sta
                    stop_converged_s=1.0, state_timeout_s=2.0)  # fmt: skip
 
 
-def _cli(*args):
-    return [sys.executable, "-c", "from momentvs.cli import app; app()", *args]
-
-
-def _reap(proc, timeout=15):
-    try:
-        return proc.communicate(timeout=timeout)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-
-
 @pytest.fixture
 def server():
     srv = RobotServer(q0=Q_A, speed=SPEED, watchdog_s=0.25, log=lambda m: None).start()
     yield srv
     srv.shutdown()
-
-
-def wait(cond, timeout=2.0):
-    deadline = time.perf_counter() + timeout
-    while time.perf_counter() < deadline and not cond():
-        time.sleep(0.005)
-    return cond()
 
 
 def _udp(srv) -> str:
@@ -75,21 +56,21 @@ def _stopped(srv) -> bool:
 
 def test_cli_servo_live_converges_against_cli_robot_server(tmp_path):
     srv = subprocess.Popen(
-        _cli("robot-server", "--listen", "127.0.0.1:0", "--speed", str(SPEED), "--pose", "A",
+        cli("robot-server", "--listen", "127.0.0.1:0", "--speed", str(SPEED), "--pose", "A",
              "--duration", "20"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
         port = int(re.search(r"udp://127\.0\.0\.1:(\d+)", srv.stderr.readline()).group(1))
         live = subprocess.run(
-            _cli("servo", "live", "--camera", "sim", "--robot", f"udp://127.0.0.1:{port}",
+            cli("servo", "live", "--camera", "sim", "--robot", f"udp://127.0.0.1:{port}",
                  "--method", "pbvs", "--speed", str(SPEED), "--duration", "8", "--json",
                  "--out", str(tmp_path)),
             capture_output=True, text=True, timeout=40,
         )  # fmt: skip
     finally:
         srv.send_signal(signal.SIGINT)
-        _reap(srv)
+        reap(srv)
     assert live.returncode == 0, live.stderr
     s = json.loads(live.stdout)
     assert s["converged"], s["final_error"]
@@ -222,7 +203,7 @@ def test_bad_or_stalled_source_stops_safely(server, then, reason):
 
 def _start_live_subprocess(srv, *extra):
     return subprocess.Popen(
-        _cli("servo", "live", "--camera", "sim", "--robot", _udp(srv), "--method", "pbvs",
+        cli("servo", "live", "--camera", "sim", "--robot", _udp(srv), "--method", "pbvs",
              "--speed", "2", "--duration", "60", "--json", *extra),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -355,7 +336,7 @@ def test_unavailable_devices_give_clear_errors(tmp_path):
         with pytest.raises(InputError, match="no joint state"):
             run_live(replace(BASE, robot=f"udp://127.0.0.1:{probe.getsockname()[1]}",
                              connect_timeout_s=0.3))  # fmt: skip
-    cmd = _cli("servo", "live", "--camera", "realsense", "--robot", "sim", "--method", "pbvs")
+    cmd = cli("servo", "live", "--camera", "realsense", "--robot", "sim", "--method", "pbvs")
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=30)
     assert r.returncode == 2 and r.stderr.startswith("error: pbvs needs")
 
@@ -400,3 +381,7 @@ def test_cartesian_and_pose_command_modes_converge(command):
     s = res["summary"]
     assert s["converged"], s["final_error"]
     assert srv.stats()["rejected_total"] == 0
+
+
+def wait(cond, timeout=2.0):
+    return _wait(cond, timeout)

@@ -9,7 +9,6 @@ import json
 import re
 import signal
 import subprocess
-import sys
 import time
 
 import numpy as np
@@ -19,6 +18,8 @@ from momentvs.errors import InputError
 from momentvs.io.robot_server import RobotServer, initial_joints
 from momentvs.io.udp import Kind, StateLayout, UDPLink, pack_framed, pack_raw
 from momentvs.robot import vp6242
+
+from .procs import cli
 
 MODEL = vp6242()
 Q_A = initial_joints(MODEL, "A")
@@ -163,13 +164,9 @@ def test_initial_joints_and_bad_options():
         RobotServer(speed=0)
 
 
-def _cli(*args):
-    return [sys.executable, "-c", "from momentvs.cli import app; app()", *args]
-
-
 def _start_cli_server(*args):
     proc = subprocess.Popen(
-        _cli("robot-server", "--listen", "127.0.0.1:0", *args),
+        cli("robot-server", "--listen", "127.0.0.1:0", *args),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     line = proc.stderr.readline()  # "robot-server: listening on udp://127.0.0.1:PORT ..."
@@ -209,6 +206,6 @@ def test_cli_robot_server_duration_and_ctrl_c_exit_cleanly():
 
 
 def test_cli_robot_server_bad_option_exits_2():
-    r = subprocess.run(_cli("robot-server", "--listen", "127.0.0.1:0", "--pose", "Q"),
+    r = subprocess.run(cli("robot-server", "--listen", "127.0.0.1:0", "--pose", "Q"),
                        capture_output=True, text=True, timeout=30)  # fmt: skip
     assert r.returncode == 2 and r.stderr.startswith("error: unknown --pose")

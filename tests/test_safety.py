@@ -45,30 +45,13 @@ from momentvs.setup.lab import DESIRED_MM_DEG, FENCE_STANDOFF_M, POSES_MM_DEG, d
 from momentvs.sim.targets import Target
 from momentvs.sim.truth import camera_from_target, exact_moments
 
+from .procs import cli, reap
+from .procs import wait as _wait
+
 MODEL = vp6242()
 Q_A = initial_joints(MODEL, "A")
 T_DESIRED = desired_pose()
 runner = CliRunner()
-
-
-def _cli(*args):
-    return [sys.executable, "-c", "from momentvs.cli import app; app()", *args]
-
-
-def _reap(proc, timeout=20):
-    try:
-        return proc.communicate(timeout=timeout)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-
-
-def wait(cond, timeout=3.0):
-    deadline = time.perf_counter() + timeout
-    while time.perf_counter() < deadline and not cond():
-        time.sleep(0.005)
-    return cond()
 
 
 class RecordingServer(RobotServer):
@@ -94,7 +77,7 @@ def _server(speed, **kw):
 
 def _live(srv, speed, *extra):
     return subprocess.Popen(
-        _cli("servo", "live", "--camera", "sim", "--robot", f"udp://127.0.0.1:{srv.address[1]}",
+        cli("servo", "live", "--camera", "sim", "--robot", f"udp://127.0.0.1:{srv.address[1]}",
              "--method", "pbvs", "--speed", str(speed), "--json", "--quiet",
              "--state-timeout", "2", *extra),  # a loaded host must not read as a robot fault
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -130,7 +113,7 @@ def test_signal_ends_with_a_zero_command_and_the_summary(sig):
             assert wait(lambda: srv.commands > 20 and srv.moving, timeout=20)
             t_sig = time.perf_counter()
             proc.send_signal(signum)
-            out, err = _reap(proc)
+            out, err = reap(proc)
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -153,7 +136,7 @@ def test_sigterm_while_moving_to_the_start_stops_the_move_and_summarizes():
             assert wait(lambda: srv.moving and srv.commands > 10, timeout=20)
             t_sig = time.perf_counter()
             proc.send_signal(signal.SIGTERM)
-            out, err = _reap(proc)
+            out, err = reap(proc)
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -180,7 +163,7 @@ def test_dead_controller_exits_5_and_does_not_converge():
         near = lambda: np.linalg.norm(MODEL.fkine(srv.arm.q)[:3, 3] - goal) < 0.008  # noqa: E731
         assert wait(near, timeout=30)
         srv.shutdown()
-        out, err = _reap(proc)
+        out, err = reap(proc)
     finally:
         srv.shutdown()
         if proc.poll() is None:
@@ -506,7 +489,7 @@ def test_a_configured_peer_alone_commands_and_others_do_not_disturb_its_sequence
 def test_cli_robot_server_peer_rejects_and_counts():
     with UDPLink(recv_count=12) as peer, UDPLink(recv_count=12) as other:
         proc = subprocess.Popen(
-            _cli("robot-server", "--listen", "127.0.0.1:0", "--pose", "A", "--duration", "1.5",
+            cli("robot-server", "--listen", "127.0.0.1:0", "--pose", "A", "--duration", "1.5",
                  "--peer", f"127.0.0.1:{peer.address[1]}", "--json"),
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
@@ -517,7 +500,7 @@ def test_cli_robot_server_peer_rejects_and_counts():
             other.send(np.zeros(6), to=("127.0.0.1", port))
             peer.send(np.zeros(6), to=("127.0.0.1", port))
             assert _state(peer, 2.0) is not None
-            out, err = _reap(proc)
+            out, err = reap(proc)
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -606,3 +589,7 @@ def test_a_second_signal_gives_up_at_once_and_still_stops_the_robot():
             time.sleep(2.0)
     assert info.value.signum == signal.SIGHUP
     assert calls == ["stop", "close"] and signal.getsignal(signal.SIGHUP) is before
+
+
+def wait(cond, timeout=3.0):
+    return _wait(cond, timeout)
