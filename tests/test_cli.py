@@ -146,15 +146,53 @@ def test_installed_entry_point_runs():
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
 
 
-def test_demo_runs_and_reports_the_finite_difference_check(monkeypatch):
+def test_demo_runs_and_reports_the_finite_difference_check(monkeypatch, tmp_path):
+    import cv2
+
     import momentvs.cli.demo as demo
 
     monkeypatch.setattr(demo, "DEMO_DURATION_S", 1.0)  # the comparison itself: a short run
     monkeypatch.setattr(demo, "DEMO_POSES", ("A",))
+    monkeypatch.chdir(tmp_path)
     result = invoke("demo")
     assert result.exit_code == 0
-    assert "pose A" in result.stdout and "finite differences" in result.stdout
-    assert "liu vs dnn" in result.stdout and "thesis Liu" in result.stdout
+    out = " ".join(result.stdout.split())  # rich may wrap long lines
+    assert "pose A" in out and "finite differences" in out
+    assert "liu vs dnn" in out and "thesis Liu" in out and "thesis DNN" in out
+    assert "thesis DNN" in out and "mm/s" in out and "rad/s" in out  # the units column
+    for m in demo.DEMO_METHODS:  # a line a run: final error and stop reason in words
+        assert f"{m} from A: " in out
+    assert out.count("ran the full 1 s") == 2 and out.count("final error ") == 2
+    # the video of the dnn run from A in the current folder: one frame every few steps (1 s
+    # at 30 Hz: 31 log rows) and the last
+    e = demo.DEMO_VIDEO_EVERY
+    frames = len(range(0, 31, e)) + (30 % e != 0)
+    cap = cv2.VideoCapture(str(tmp_path / "demo_dnn_A.mp4"))
+    assert cap.isOpened() and abs(int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) - frames) <= 1
+    assert "wrote demo_dnn_A.mp4" in out
+
+
+def test_demo_video_options(monkeypatch, tmp_path):
+    import momentvs.cli.demo as demo
+    from momentvs.cli.common import sub_app
+
+    # the command as `momentvs demo` will register it (app.command("demo")(demo_command))
+    calls = []
+    monkeypatch.setattr(demo, "run_demo", lambda video: calls.append(video))
+    cmd = sub_app("demo")
+    cmd.command("demo")(demo.demo_command)
+    cmd.command("other")(lambda: None)
+
+    def run(*args):
+        return runner.invoke(cmd, ["demo", *map(str, args)])
+
+    assert run("--no-video").exit_code == 0 and calls == [None]
+    assert run("--video", tmp_path / "d.mp4").exit_code == 0 and calls[-1] == tmp_path / "d.mp4"
+    assert run().exit_code == 0 and calls[-1] == demo.DEMO_VIDEO
+    for bad in ("d.avi", "missing/d.mp4"):
+        r = run("--video", tmp_path / bad)
+        assert r.exit_code == 2 and len(calls) == 3
+        assert r.output.strip().startswith("error:") and len(r.output.strip().splitlines()) == 1
 
 
 def test_importing_the_core_does_not_import_torch_or_cv2():

@@ -119,8 +119,8 @@ def test_compare_report_numbers_are_the_runs_metrics(tmp_path):
     cells = {}
     for line in report.splitlines():
         parts = [p.strip() for p in line.strip("|").split("|")]
-        if len(parts) == 6 and parts[0] in ("pose_error", "velocity"):
-            cells[tuple(parts[:3])] = parts[3:]
+        if len(parts) == 8 and parts[0] in ("pose_error", "velocity"):
+            cells[(parts[0], parts[1], parts[3])] = parts[4:7]
     assert len(cells) == 2 * 6 * 3
     for (data, dof, stat), (liu, pbvs, th) in cells.items():
         j = ("rms", "max", "std").index(stat)

@@ -177,3 +177,55 @@ def test_run_figures_with_desired_centroid_for_sets_without_xg(tmp_path):
     names = {p.name for p in write_run_outputs(res, tmp_path)}
     assert {"trajectory.png", "centroid.png", "normalized_velocity.png"} <= names
     assert write_run_outputs(res, None) == []
+
+
+def test_compare_rerun_holds_every_run_and_report_has_units(tmp_path, rerun_env):
+    out, rrd = tmp_path / "cmp", tmp_path / "all.rrd"
+    r = invoke("compare", "--methods", "liu,pbvs", "--poses", "A,B", "--duration", 1,
+               "--rate", 10, "--robot", "free", "--frames", "exact", "--out", out,
+               "--rerun", rrd)  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert f"wrote {rrd}" in r.output
+    text = _print_rrd(rrd, rerun_env)
+    for run in ("A_liu", "A_pbvs", "B_liu", "B_pbvs"):
+        for entity in ("world/camera ", "plots/pose_error/z_mm", "log/verdict"):
+            assert f"/{run}/{entity}" in text, (run, entity)
+    # report.md: a unit column and the thesis' Liu and DNN columns
+    md = (out / "report.md").read_text()
+    assert "| data | dof | unit | stat | liu | pbvs | thesis Liu | thesis DNN |" in md
+    assert "| pose_error | x | mm | rms |" in md and "| velocity | rz | rad/s | std |" in md
+    assert "(mm, deg)" in md
+    flat = " ".join(r.output.split())
+    assert "liu from B: " in flat and "ran the full 1 s" in flat and "thesis DNN" in flat
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("--rerun", "x.txt"), "must name a .rrd file"),
+        (("--rerun", "missing/x.rrd"), "output folder does not exist"),
+        (("--rerun", "x.rrd", "--random", "2"), "not --random"),
+    ],
+)
+def test_compare_bad_rerun_exits_2(tmp_path, args, message):
+    args = [str(tmp_path / a) if a.endswith(".rrd") or a.endswith(".txt") else a for a in args]
+    r = invoke("compare", "--methods", "liu", "--poses", "A", "--duration", 1, *args)
+    assert r.exit_code == 2
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0]
+    assert not list(tmp_path.iterdir())
+
+
+def test_servo_live_rerun(tmp_path, rerun_env):
+    rrd = tmp_path / "live.rrd"
+    r = invoke("servo", "live", "--camera", "sim", "--robot", "sim", "--method", "liu",
+               "--pose", "A", "--duration", 1, "--rate", 10, "--speed", 20, "--quiet",
+               "--rerun", rrd)  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert f"wrote {rrd}" in r.output
+    text = _print_rrd(rrd, rerun_env)
+    for entity in ("/world/camera ", "EncodedImage:blob", "/world/robot/links",
+                   "/plots/pose_error/z_mm", "/plots/q/q1_deg", "/log/verdict"):  # fmt: skip
+        assert entity in text, entity
+    bad = invoke("servo", "live", "--duration", 1, "--rerun", tmp_path / "x.txt")
+    assert bad.exit_code == 2 and "must name a .rrd file" in bad.output

@@ -7,6 +7,7 @@ import typer
 from momentvs import __version__
 from momentvs.cli.common import sub_app
 from momentvs.cli.dataset import dataset_app
+from momentvs.cli.demo import demo_command
 from momentvs.cli.features import features_command
 from momentvs.cli.function import evaluate_function_command, train_function_command
 from momentvs.cli.learn import evaluate_app, train_app, tune_dnn_command
@@ -39,12 +40,7 @@ def main(
 app.command("features")(features_command)
 
 
-@app.command("demo")
-def demo_command() -> None:
-    """The main job on built-in defaults: features of the built-in target seen by the D415."""
-    from momentvs.cli.demo import run_demo
-
-    run_demo()
+app.command("demo")(demo_command)
 
 
 app.add_typer(robot_app, name="robot", help="Forward and inverse kinematics of the arm.")

@@ -6,13 +6,20 @@
    small camera motion (eq. 2.10).
 2. A comparison as in thesis 5.6: Liu's features against the DNN pose features (the shipped
    model) from poses A-C, the simulated Denso, realistic rendered frames through the image
-   pipeline, 100 s at 30 Hz as in the thesis, printed as Tables 5.12-5.14 with the thesis'
-   Liu figures beside ours.
+   pipeline, 100 s at 30 Hz as in the thesis, printed as Tables 5.12-5.14 (with units) with
+   the thesis' measured Liu and DNN figures beside ours, and one line a run: convergence,
+   final error and stop reason in words.
+3. A video of the DNN run from pose A (:func:`momentvs.viz.video.write_video`, one frame
+   every 4 control steps, 7.5 fps: the run's pace; about 8 s more): ``demo_dnn_A.mp4`` in the
+   current folder by default, ``--video FILE.mp4`` elsewhere, ``--no-video`` none.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+import typer
 
 from momentvs.features import EQUATIONS, FEATURE_NAMES, compute_features, wrap_angle
 from momentvs.geometry import pose_from_thesis, se3_exp
@@ -48,9 +55,34 @@ def finite_difference_check(T_base_cam, target="pin", step=1e-6, seed=0) -> floa
 DEMO_METHODS = ("liu", "dnn")
 DEMO_POSES = ("A", "B", "C")
 DEMO_DURATION_S = 100.0
+#: The run the demo writes as a video, and the default file (current folder).
+DEMO_VIDEO_RUN = ("dnn", "A")
+DEMO_VIDEO = Path("demo_dnn_A.mp4")
+#: One video frame every this many control steps (30 Hz -> 7.5 fps, the run's pace).
+DEMO_VIDEO_EVERY = 4
+
+VIDEO_HELP = (
+    "video of the dnn run from pose A (camera view with overlays beside the path, 7.5 fps); "
+    f"default {DEMO_VIDEO} in the current folder"
+)
 
 
-def run_demo(target: str = "pin", servo: bool = True) -> None:
+def demo_command(
+    video: Path = typer.Option(DEMO_VIDEO, "--video", help=VIDEO_HELP),
+    no_video: bool = typer.Option(False, "--no-video", help="write no video"),
+) -> None:
+    """The main job on built-in defaults: features of the built-in target seen by the D415,
+    then Liu against the DNN from poses A-C (simulated Denso, rendered frames, 100 s each)
+    beside the thesis' Liu and DNN figures, and a video of the dnn run from A."""
+    from momentvs.cli.common import check_output_file
+
+    path = None if no_video else video
+    check_output_file(path, "--video", (".mp4",))
+    run_demo(video=path)
+
+
+def run_demo(target: str = "pin", servo: bool = True, video=DEMO_VIDEO) -> None:
+    """The demo; ``video``: where the DNN-from-A video goes (None: none)."""
     from rich.console import Console
     from rich.table import Table
 
@@ -81,10 +113,10 @@ def run_demo(target: str = "pin", servo: bool = True) -> None:
             f"agrees with finite differences of camera motion to {err:.1e} (relative)\n"
         )
     if servo:
-        _servo_comparison(console, target)
+        _servo_comparison(console, target, video)
 
 
-def _servo_comparison(console, target: str) -> None:
+def _servo_comparison(console, target: str, video=None) -> None:
     from momentvs.cli.servo import _print_compare
     from momentvs.experiments.compare import compare
     from momentvs.experiments.runs import SimConfig
@@ -107,5 +139,17 @@ def _servo_comparison(console, target: str) -> None:
         done.append(label)
         console.print(f"  run {len(done)}/{len(DEMO_METHODS) * len(DEMO_POSES)}: {label}")
 
-    result = compare(DEMO_METHODS, DEMO_POSES, base, None, servo_metrics(), progress)
-    _print_compare(result, DEMO_METHODS, DEMO_POSES)
+    kept = {}
+
+    def keep(pose, method, res):
+        if video is not None and (method, pose) == DEMO_VIDEO_RUN:
+            kept["run"] = res
+
+    result = compare(DEMO_METHODS, DEMO_POSES, base, None, servo_metrics(), progress, keep)
+    _print_compare(result, DEMO_METHODS, DEMO_POSES, console)
+    if "run" in kept:
+        from momentvs.viz.video import write_video
+
+        path = write_video(kept["run"], video, every=DEMO_VIDEO_EVERY)
+        console.print(f"wrote {path} (dnn from pose A, one frame every {DEMO_VIDEO_EVERY} "
+                      "control steps)", highlight=False)  # fmt: skip

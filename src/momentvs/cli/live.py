@@ -29,6 +29,7 @@ from momentvs.cli.common import (
 )
 from momentvs.cli.servo import (
     EXIT_STATUS_HELP,
+    _check_viz_outputs,
     fence_box_option,
     fence_fields,
     gains_fields,
@@ -77,6 +78,9 @@ def live_command(
     standoff: float = standoff_option(),
     fence_box: str = fence_box_option(),
     out: Path = typer.Option(None, "--out", help="folder for log.csv, timing.csv, summary.json"),
+    rerun: Path = typer.Option(
+        None, "--rerun", help="write a Rerun recording FILE.rrd of the run (viz extra)"
+    ),
     as_json: bool = typer.Option(False, "--json", help="print the summary as one JSON object"),
 ) -> None:
     """Servo live: camera frames in, robot commands out, in real time (thesis 3.3).
@@ -87,7 +91,10 @@ def live_command(
     fence (--standoff above the target's plane, inside --fence-box; checked on the commanded
     next pose, before it is sent) stop the robot: zero velocity sent, the summary printed. A
     second signal gives up at once (zero velocity still sent). --json prints the `servo sim`
-    summary object, plus "live": rate, latencies, link counters, the signal.
+    summary object, plus "live": rate, latencies, link counters, the signal. --rerun FILE.rrd
+    writes the run as `servo sim --rerun` does (the arm from the logged joints; camera views
+    re-rendered for --camera sim, the outlines alone for other cameras, whose frames are not
+    kept), after the robot has stopped.
     """
     from momentvs.experiments.live import LiveOptions, run_live, write_live_outputs
     from momentvs.servo.live import ForcedStop
@@ -101,6 +108,7 @@ def live_command(
     elif initial is not None:
         init = tuple(initial)
     check_output_dir(out)
+    _check_viz_outputs(rerun, None)
     opts = LiveOptions(
         camera=camera, robot=robot, method=method, initial=init,
         desired=tuple(desired), duration_s=duration, rate_hz=rate,
@@ -119,7 +127,7 @@ def live_command(
         typer.echo(f"error: stopped at once by a second signal ({exc}); zero velocity sent, "
                    "no summary", err=True)  # fmt: skip
         raise typer.Exit(128 + exc.signum) from None
-    files = write_live_outputs(res, out) if out is not None else []
+    files = write_live_outputs(res, out, rerun=rerun)
     s = res["summary"]
     code = exit_code(s["stop_reason"], _signum(s["live"]["signal"]))
     if as_json:

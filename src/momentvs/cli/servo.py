@@ -274,37 +274,40 @@ def sim_command(
 sim_command.__doc__ = inspect.cleandoc(sim_command.__doc__) + "\n\n" + EXIT_STATUS_HELP
 
 
-def _print_compare(result: dict, methods, poses) -> None:
+def _print_compare(result: dict, methods, poses, console=None) -> None:
+    """Tables 5.12-5.14-shaped tables (units, ours, the thesis' Liu and DNN) and one line a
+    run: its convergence, final error and stop reason in words."""
     from rich.console import Console
     from rich.table import Table
 
+    from momentvs.viz.cells import UNITS, run_sentence
     from momentvs.viz.cells import fmt_number as _fmt
 
-    console = Console(width=max(Console().width, 60 + 12 * len(methods)))
+    if console is None:
+        console = Console(width=max(Console().width, 80 + 12 * len(methods)))
     for p in poses:
         t = Table(title=f"Initial pose {p} (Tables 5.12-5.14 layout)", title_justify="left")
-        for c in ("data", "dof", "stat", *methods, "thesis Liu"):
-            t.add_column(c, justify="right" if c not in ("data", "dof", "stat") else "left")
+        for c in ("data", "dof", "unit", "stat", *methods, "thesis Liu", "thesis DNN"):
+            left = c in ("data", "dof", "unit", "stat")
+            t.add_column(c, justify="left" if left else "right")
         for r in result["tables"][p]:
+            first = r["stat"] == "rms"
             t.add_row(
-                r["data"] if r["stat"] == "rms" else "",
-                r["dof"] if r["stat"] == "rms" else "",
+                r["data"] if first else "",
+                r["dof"] if first else "",
+                UNITS[(r["data"], r["dof"])] if first else "",
                 r["stat"],
                 *(_fmt(r["ours"].get(m)) for m in methods),
-                _fmt(r["thesis_liu"]),
+                _fmt(r.get("thesis_liu")),
+                _fmt(r.get("thesis_dnn")),
             )
         console.print(t)
         for m in methods:
             s = result["runs"][p][m]
-            if "error" in s:
-                console.print(f"  {m}: not run: {s['error']}")
-            else:
-                ttc = s["time_to_converge_s"]
-                console.print(
-                    f"  {m}: converged={s['converged']}"
-                    + (f" at {ttc:.1f} s" if ttc is not None else "")
-                    + f", stop {s['stop_reason']}, path ratio {s['path_length_ratio']:.2f}"
-                )
+            line = run_sentence(f"{m} from {p}", s)
+            if "error" not in s:
+                line += f", path ratio {s['path_length_ratio']:.2f}"
+            console.print("  " + line, highlight=False)
 
 
 def compare_command(
@@ -330,13 +333,19 @@ def compare_command(
     tables: Path = typer.Option(
         None, "--thesis-tables", help="thesis_tables.json (default: the shipped copy)"
     ),
+    rerun: Path = typer.Option(
+        None, "--rerun", help="write every run to one Rerun recording FILE.rrd (viz extra)"
+    ),
     as_json: bool = typer.Option(False, "--json", help="print the result as JSON"),
 ) -> None:
     """Run methods from the Table 5.10 poses (or N random ones) and compare them.
 
-    Prints Tables 5.12-5.14-shaped tables with the thesis' Liu figures beside ours; with --out
-    writes every run's figures, CSV and JSON, trajectory comparisons, report.md and report.html
-    (one self-contained file, figures embedded). With
+    Prints Tables 5.12-5.14-shaped tables (units, ours, the thesis' Liu and DNN figures) and
+    each run's final error and stop reason; with --out writes every run's figures, CSV and
+    JSON, trajectory comparisons, report.md and report.html (one self-contained file, figures
+    embedded). --rerun FILE.rrd writes one recording holding every run, each under its own
+    entity prefix <pose>_<method>/ (e.g. A_liu/world/camera; camera views at 100 steps a run
+    at most); not with --random. With
     --random N: the success rate (Wilson 95 % interval), median time to converge and final
     error per method over N poses of the Table 3.2 distribution.
     """
@@ -352,6 +361,9 @@ def compare_command(
     if gains not in ("default", "tuned"):
         raise InputError(f"--gains must be default or tuned, got {gains!r}")
     check_output_dir(out)
+    _check_viz_outputs(rerun, None)
+    if rerun is not None and random:
+        raise InputError("--rerun records the Table 5.10 poses' runs, not --random")
     base = _base_config(
         method=ms[0], duration_s=duration, rate_hz=rate, camera=camera, target=target,
         profile=profile, robot=robot, frames="exact" if exact else frames,
@@ -369,7 +381,13 @@ def compare_command(
         if random:
             result = monte_carlo(ms, random, seed, base, progress=advance)
         else:
-            result = compare(ms, ps, base, out, th, progress=advance)
+            kept: dict = {}
+            keep = None if rerun is None else (lambda p, m, res: kept.__setitem__(f"{p}_{m}", res))
+            result = compare(ms, ps, base, out, th, progress=advance, on_run=keep)
+    if rerun is not None:
+        from momentvs.viz.rerun_log import write_rerun_runs
+
+        result["rerun"] = str(write_rerun_runs(kept, rerun, max_images=100))
     if random and out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "monte_carlo.json").write_text(json.dumps(result, indent=1) + "\n")
@@ -384,6 +402,8 @@ def compare_command(
         if out is not None:
             typer.echo(f"wrote {result['report']}")
             typer.echo(f"wrote {result['report_html']}")
+        if rerun is not None:
+            typer.echo(f"wrote {result['rerun']}")
 
 
 @tune_app.command("gains")

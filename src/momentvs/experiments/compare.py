@@ -19,7 +19,7 @@ from momentvs.experiments.runs import RunResult, SimConfig, run_sim, write_run_o
 from momentvs.geometry import pose_from_thesis
 from momentvs.servo.metrics import DOF_NAMES
 from momentvs.setup.lab import POSES_MM_DEG
-from momentvs.viz.cells import convergence_cell, fmt_number
+from momentvs.viz.cells import UNITS, convergence_cell, fmt_number
 
 __all__ = ["compare", "comparison_tables", "markdown_report"]
 
@@ -31,11 +31,14 @@ def compare(
     out=None,
     tables=None,
     progress: Callable[[str], None] | None = None,
+    on_run: Callable[[str, str, RunResult], None] | None = None,
 ) -> dict:
     """Run every method from every initial pose; tables, figures and a Markdown report.
 
-    Returns ``{"runs": {pose: {method: summary}}, "tables": {pose: rows}, "report": path}``;
-    a run that cannot start (unreachable pose) has ``{"error": ...}`` as its summary.
+    ``on_run(pose, method, result)`` is called after each run that ran (for a video or a
+    Rerun recording of it). Returns ``{"runs": {pose: {method: summary}}, "tables": {pose:
+    rows}, "report": path}``; a run that cannot start (unreachable pose) has
+    ``{"error": ...}`` as its summary.
     """
     methods = list(methods)
     poses = list(poses)
@@ -58,6 +61,8 @@ def compare(
                 runs[p][m], logs[p][m] = res.summary, res
                 if out is not None:
                     write_run_outputs(res, Path(out) / f"{p}_{m}", prefix="")
+                if on_run is not None:
+                    on_run(p, m, res)
             if progress is not None:
                 progress(f"{m} {p}")
     result = {"runs": runs, "tables": comparison_tables(runs, tables), "config": asdict(base)}
@@ -81,7 +86,8 @@ def compare(
 
 
 def comparison_tables(runs: dict, tables: dict | None) -> dict:
-    """Rows ``(data, dof, stat, {method: value}, thesis Liu value or None)`` per pose."""
+    """Rows ``{"data", "dof", "stat", "ours": {method: value}, "thesis_liu", "thesis_dnn"}``
+    per pose (the thesis' measured Liu and DNN figures, None where it has none)."""
     out = {}
     for p, by_method in runs.items():
         rows = []
@@ -93,12 +99,13 @@ def comparison_tables(runs: dict, tables: dict | None) -> dict:
                         for m, s in by_method.items()
                         if "metrics" in s
                     }
-                    thesis = None
-                    if tables is not None and p in tables:
-                        thesis = tables[p].get(data, {}).get(dof, {}).get("Liu", [None] * 3)[j]
-                    rows.append(
-                        {"data": data, "dof": dof, "stat": stat, "ours": vals, "thesis_liu": thesis}
-                    )
+                    row = {"data": data, "dof": dof, "stat": stat, "ours": vals}
+                    for who in ("Liu", "DNN"):
+                        th = None
+                        if tables is not None and p in tables:
+                            th = tables[p].get(data, {}).get(dof, {}).get(who)
+                        row[f"thesis_{who.lower()}"] = None if th is None else th[j]
+                    rows.append(row)
         out[p] = rows
     return out
 
@@ -112,8 +119,8 @@ def markdown_report(result: dict, methods, poses) -> str:
         f"Robot `{base['robot']}`, frames `{base['frames']}`, profile `{base['profile']}`, "
         f"{base['duration_s']:g} s at {base['rate_hz']:g} Hz, camera `{base['camera']}`, "
         f"target `{base['target']}`. Pose error = desired - current (mm, deg); velocity = "
-        "commanded camera screw (mm/s, rad/s). *Thesis Liu* is the thesis' measured Liu "
-        "figure (its Denso, its frames); ours are simulated.",
+        "commanded camera screw (mm/s, rad/s). *Thesis Liu* and *thesis DNN* are the thesis' "
+        "measured figures (its Denso, its frames); ours are simulated.",
         "",
         "## Convergence (within 1 cm and 3 deg at the end)",
         "",
@@ -126,17 +133,19 @@ def markdown_report(result: dict, methods, poses) -> str:
     lines.append("")
     for p in poses:
         lines += [
-            f"## Initial pose {p} {POSES_MM_DEG[p]}",
+            f"## Initial pose {p} {POSES_MM_DEG[p]} (mm, deg)",
             "",
             f"![trajectory](trajectory_{p}.png)",
             "",
         ]
-        head = "| data | dof | stat | " + " | ".join(methods) + " | thesis Liu |"
-        lines += [head, "|---|---|---|" + "---|" * (len(methods) + 1)]
+        head = "| data | dof | unit | stat | " + " | ".join([*methods, "thesis Liu", "thesis DNN"])
+        head += " |"
+        lines += [head, "|---|---|---|---|" + "---|" * (len(methods) + 2)]
         for r in result["tables"][p]:
             vals = " | ".join(fmt_number(r["ours"].get(m)) for m in methods)
-            thesis = fmt_number(r["thesis_liu"])
-            lines.append(f"| {r['data']} | {r['dof']} | {r['stat']} | {vals} | {thesis} |")
+            th = " | ".join(fmt_number(r.get(k)) for k in ("thesis_liu", "thesis_dnn"))
+            unit = UNITS[(r["data"], r["dof"])]
+            lines.append(f"| {r['data']} | {r['dof']} | {unit} | {r['stat']} | {vals} | {th} |")
         lines.append("")
         for m in methods:
             if "error" not in result["runs"][p][m]:

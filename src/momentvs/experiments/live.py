@@ -20,7 +20,7 @@ from pathlib import Path
 
 from momentvs.errors import InputError, check_number
 from momentvs.experiments.methods import feature_set, plane_mode, template
-from momentvs.experiments.runs import SimConfig, check_fence, summarize, with_tuned
+from momentvs.experiments.runs import RunResult, SimConfig, check_fence, summarize, with_tuned
 from momentvs.geometry import pose_from_thesis, pose_to_thesis
 from momentvs.servo.adapters import SimDensoAdapter
 from momentvs.servo.build import LawSettings, desired_reference, joints_at, make_law
@@ -131,7 +131,8 @@ def make_robot(opts: LiveOptions, clock, model):
 
 
 def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
-    """Run ``servo live``; returns ``{"summary", "log", "timing", "link"}``.
+    """Run ``servo live``; returns ``{"summary", "log", "timing", "link", "run"}`` (``run``:
+    the run as a :class:`~momentvs.experiments.runs.RunResult`, for ``--rerun``).
 
     ``source_factory(robot, intrinsics, clock)`` replaces the ``--camera`` source (tests);
     ``on_ready(pacer)`` is called before the loop starts. The loop stops safely (zero
@@ -214,14 +215,28 @@ def run_live(opts: LiveOptions, source_factory=None, on_ready=None) -> dict:
                        "fence": {"standoff_mm": fence.standoff_m * 1e3,
                                  "box_mm": [[v * 1e3 for v in lohi] for lohi in fence.box_m]},
                        **runner.report(log)}  # fmt: skip
-    return {"summary": summary, "log": log, "timing": runner.timing, "link": link}
+    # for the Rerun recording: the arm from the logged joints, the sim camera's view
+    # re-rendered; other cameras' frames are not kept, so their views show the outlines only
+    frames = "render" if opts.camera == "sim" else "exact"
+    run_cfg = replace(cfg, initial=initial, robot="denso", label=opts.label, frames=frames)
+    extra = {"intrinsics": K, "target": target, "reference": ref}
+    run = RunResult(run_cfg, log, summary, extra)
+    return {"summary": summary, "log": log, "timing": runner.timing, "link": link, "run": run}
 
 
-def write_live_outputs(res: dict, out) -> list[Path]:
-    """``log.csv``, ``timing.csv`` and ``summary.json`` of a :func:`run_live` result."""
+def write_live_outputs(res: dict, out, rerun=None) -> list[Path]:
+    """``log.csv``, ``timing.csv`` and ``summary.json`` of a :func:`run_live` result in ``out``
+    (None: none of them); ``rerun``: its Rerun recording (:mod:`momentvs.viz.rerun_log`)."""
+    extra = []
+    if rerun is not None:
+        from momentvs.viz.rerun_log import write_rerun
+
+        extra.append(write_rerun(res["run"], rerun))
+    if out is None:
+        return extra
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     files = [res["log"].to_csv(out / "log.csv"), res["timing"].to_csv(out / "timing.csv")]
     p = out / "summary.json"
     p.write_text(json.dumps(res["summary"], indent=1) + "\n")
-    return files + [p]
+    return files + [p] + extra

@@ -14,16 +14,11 @@ import base64
 import html
 from pathlib import Path
 
-from momentvs.viz.cells import convergence_cell, fmt_number
+from momentvs.viz.cells import UNITS, convergence_cell, fmt_number
 
 __all__ = ["html_report", "write_html_report"]
 
-_UNITS = {
-    ("pose_error", "x"): "mm", ("pose_error", "y"): "mm", ("pose_error", "z"): "mm",
-    ("pose_error", "rx"): "deg", ("pose_error", "ry"): "deg", ("pose_error", "rz"): "deg",
-    ("velocity", "x"): "mm/s", ("velocity", "y"): "mm/s", ("velocity", "z"): "mm/s",
-    ("velocity", "rx"): "rad/s", ("velocity", "ry"): "rad/s", ("velocity", "rz"): "rad/s",
-}  # fmt: skip
+_UNITS = UNITS
 
 _STYLE = (
     "body{font-family:sans-serif;margin:1.5em;max-width:1200px}"

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DEFAULT_MAX_IMAGES", "write_rerun"]
+__all__ = ["DEFAULT_MAX_IMAGES", "write_rerun", "write_rerun_runs"]
 
 #: Camera images logged at most (evenly spaced steps, always the first and the last).
 DEFAULT_MAX_IMAGES = 300
@@ -80,85 +80,118 @@ def write_rerun(res, path, max_images: int = DEFAULT_MAX_IMAGES, robot_model=Non
     ``robot_model``: the arm's :class:`~momentvs.robot.dh.DHRobot` (default
     :func:`momentvs.robot.vp6242` for ``robot == "denso"``).
     """
+    return write_rerun_runs({"": res}, path, max_images, robot_model)
+
+
+def write_rerun_runs(runs: dict, path, max_images: int = DEFAULT_MAX_IMAGES,
+                     robot_model=None) -> Path:  # fmt: skip
+    """Write several runs ``{prefix: RunResult}`` to one recording at ``path``: each run's
+    entities (those of the module docstring) under ``<prefix>/`` (``compare --rerun``:
+    ``<pose>_<method>/world/camera`` ...), on the shared ``step`` and ``time`` timelines; the
+    prefix ``""`` logs at the root."""
     import rerun as rr
 
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream("momentvs", send_properties=False)
+    rec.save(str(path))
+    try:
+        for prefix, res in runs.items():
+            _log_run(rr, rec, res, prefix.strip("/"), max_images, robot_model)
+    finally:
+        rec.flush()
+        rec.disconnect()
+    return path
+
+
+def _log_run(rr, rec, res, prefix: str, max_images: int, robot_model) -> None:
     from momentvs.camera import resolve_intrinsics
     from momentvs.setup.lab import TARGET_POSE
     from momentvs.sim.targets import load_target
     from momentvs.viz.video import _desired_pose, camera_views
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     log, cfg = res.log, res.config
     K = resolve_intrinsics(res.extra.get("intrinsics", cfg.camera), need_size=True)
     target = load_target(res.extra.get("target") or cfg.target)
     n = len(log.t)
     steps = np.arange(n)
     t = np.asarray(log.t, dtype=float)
+    rec = _Prefixed(rec, prefix)
+    # static scene
+    Tt = np.asarray(TARGET_POSE)
 
-    rec = rr.RecordingStream("momentvs", send_properties=False)
-    rec.save(str(path))
-    try:
-        # static scene
-        Tt = np.asarray(TARGET_POSE)
+    def world(p):
+        return p @ Tt[:3, :3].T + Tt[:3, 3]
 
-        def world(p):
-            return p @ Tt[:3, :3].T + Tt[:3, 3]
+    plate = world(target.plate_points())
+    outline = world(target.outline_points())
+    rec.log("world/target/plate", rr.LineStrips3D([np.vstack([plate, plate[:1]])],
+            colors=[[200, 200, 200]]), static=True)  # fmt: skip
+    rec.log("world/target/outline", rr.LineStrips3D([np.vstack([outline, outline[:1]])],
+            colors=[[220, 30, 30]]), static=True)  # fmt: skip
+    rec.log("world/camera_path", rr.LineStrips3D([log.positions], colors=[[30, 90, 220]]),
+            static=True)  # fmt: skip
+    rec.log("world/start", rr.Points3D([log.positions[0]], colors=[[0, 160, 0]], radii=0.004),
+            static=True)  # fmt: skip
+    Td = _desired_pose(res)
+    rec.log("world/desired_camera", rr.Transform3D(translation=Td[:3, 3], mat3x3=Td[:3, :3]),
+            static=True)  # fmt: skip
+    rec.log("world/desired_camera/image", _pinhole(rr, K, 0.03), static=True)
+    rec.log("world/camera/image", _pinhole(rr, K, 0.05), static=True)
 
-        plate = world(target.plate_points())
-        outline = world(target.outline_points())
-        rec.log("world/target/plate", rr.LineStrips3D([np.vstack([plate, plate[:1]])],
-                colors=[[200, 200, 200]]), static=True)  # fmt: skip
-        rec.log("world/target/outline", rr.LineStrips3D([np.vstack([outline, outline[:1]])],
-                colors=[[220, 30, 30]]), static=True)  # fmt: skip
-        rec.log("world/camera_path", rr.LineStrips3D([log.positions], colors=[[30, 90, 220]]),
-                static=True)  # fmt: skip
-        rec.log("world/start", rr.Points3D([log.positions[0]], colors=[[0, 160, 0]], radii=0.004),
-                static=True)  # fmt: skip
-        Td = _desired_pose(res)
-        rec.log("world/desired_camera", rr.Transform3D(translation=Td[:3, 3], mat3x3=Td[:3, :3]),
-                static=True)  # fmt: skip
-        rec.log("world/desired_camera/image", _pinhole(rr, K, 0.03), static=True)
-        rec.log("world/camera/image", _pinhole(rr, K, 0.05), static=True)
+    # time series, as columns
+    for i, name in enumerate(log.feature_names):
+        _scalars(rr, rec, f"plots/feature_error/{name}", steps, t, log.feature_error[:, i])
+    for i, name in enumerate(_ERR):
+        _scalars(rr, rec, f"plots/pose_error/{name}", steps, t, log.pose_error_mm_deg[:, i])
+    v = log.velocity.copy()
+    v[:, :3] *= 1000.0
+    for i, name in enumerate(_VEL):
+        _scalars(rr, rec, f"plots/velocity/{name}", steps, t, v[:, i])
+    for i in range(log.q.shape[1]):
+        _scalars(rr, rec, f"plots/q/q{i + 1}_deg", steps, t, np.degrees(log.q[:, i]))
+        _scalars(rr, rec, f"plots/qd/qd{i + 1}_deg_s", steps, t, np.degrees(log.qd[:, i]))
 
-        # time series, as columns
-        for i, name in enumerate(log.feature_names):
-            _scalars(rr, rec, f"plots/feature_error/{name}", steps, t, log.feature_error[:, i])
-        for i, name in enumerate(_ERR):
-            _scalars(rr, rec, f"plots/pose_error/{name}", steps, t, log.pose_error_mm_deg[:, i])
-        v = log.velocity.copy()
-        v[:, :3] *= 1000.0
-        for i, name in enumerate(_VEL):
-            _scalars(rr, rec, f"plots/velocity/{name}", steps, t, v[:, i])
-        for i in range(log.q.shape[1]):
-            _scalars(rr, rec, f"plots/q/q{i + 1}_deg", steps, t, np.degrees(log.q[:, i]))
-            _scalars(rr, rec, f"plots/qd/qd{i + 1}_deg_s", steps, t, np.degrees(log.qd[:, i]))
+    # per step: pose, arm, verdict
+    arm = robot_model
+    if arm is None and cfg.robot == "denso" and log.q.shape[1] == 6:
+        from momentvs.robot import vp6242
 
-        # per step: pose, arm, verdict
-        arm = robot_model
-        if arm is None and cfg.robot == "denso" and log.q.shape[1] == 6:
-            from momentvs.robot import vp6242
+        arm = vp6242()
+    for k in range(n):
+        rec.set_time("step", sequence=k)
+        rec.set_time("time", duration=float(t[k]))
+        T = log.T_world_cam[k]
+        rec.log("world/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
+        if arm is not None and np.all(np.isfinite(log.q[k])):
+            frames = arm.fkine_all(log.q[k])
+            rec.log("world/robot/links", rr.LineStrips3D([frames[:, :3, 3]],
+                    colors=[[255, 140, 0]], radii=0.006))  # fmt: skip
+        verdict = str(log.verdict[k])
+        level = rr.TextLogLevel.INFO if verdict == "ok" else rr.TextLogLevel.WARN
+        rec.log("log/verdict", rr.TextLog(f"step {k}: {verdict}", level=level))
+    for k, img in camera_views(res, _image_steps(n, max_images)):
+        rec.set_time("step", sequence=k)
+        rec.set_time("time", duration=float(t[k]))
+        rec.log("world/camera/image", rr.Image(img).compress(jpeg_quality=80))
+    rec.set_time("step", sequence=n - 1)
+    rec.log("log/verdict", rr.TextLog(f"stop: {log.stop_reason.value} ({log.stop_detail})"))
 
-            arm = vp6242()
-        for k in range(n):
-            rec.set_time("step", sequence=k)
-            rec.set_time("time", duration=float(t[k]))
-            T = log.T_world_cam[k]
-            rec.log("world/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
-            if arm is not None and np.all(np.isfinite(log.q[k])):
-                frames = arm.fkine_all(log.q[k])
-                rec.log("world/robot/links", rr.LineStrips3D([frames[:, :3, 3]],
-                        colors=[[255, 140, 0]], radii=0.006))  # fmt: skip
-            verdict = str(log.verdict[k])
-            level = rr.TextLogLevel.INFO if verdict == "ok" else rr.TextLogLevel.WARN
-            rec.log("log/verdict", rr.TextLog(f"step {k}: {verdict}", level=level))
-        for k, img in camera_views(res, _image_steps(n, max_images)):
-            rec.set_time("step", sequence=k)
-            rec.set_time("time", duration=float(t[k]))
-            rec.log("world/camera/image", rr.Image(img).compress(jpeg_quality=80))
-        rec.set_time("step", sequence=n - 1)
-        rec.log("log/verdict", rr.TextLog(f"stop: {log.stop_reason.value} ({log.stop_detail})"))
-    finally:
-        rec.flush()
-        rec.disconnect()
-    return path
+
+class _Prefixed:
+    """A recording stream whose entity paths get ``prefix/`` in front."""
+
+    def __init__(self, rec, prefix: str):
+        self._rec, self._prefix = rec, prefix
+
+    def _path(self, path: str) -> str:
+        return f"{self._prefix}/{path}" if self._prefix else path
+
+    def log(self, path, *args, **kw):
+        self._rec.log(self._path(path), *args, **kw)
+
+    def send_columns(self, path, **kw):
+        self._rec.send_columns(self._path(path), **kw)
+
+    def set_time(self, *args, **kw):
+        self._rec.set_time(*args, **kw)

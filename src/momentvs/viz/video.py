@@ -173,8 +173,11 @@ def trajectory_panel(panel: _Panel, positions_mm, k: int, goal_mm, target_mm) ->
     return img
 
 
-def write_video(res, path, fps: float | None = None) -> Path:
-    """Write the run as an MP4 (``mp4v``): one frame per log row, (W + H) x H pixels."""
+def write_video(res, path, fps: float | None = None, every: int = 1) -> Path:
+    """Write the run as an MP4 (``mp4v``): one frame per log row, (W + H) x H pixels.
+
+    ``every``: one frame every ``every`` rows (and the last), played at rate / ``every`` so
+    the video keeps the run's pace (``momentvs demo`` uses 4: 751 frames for 100 s at 30 Hz)."""
     import cv2
 
     from momentvs.errors import InputError
@@ -184,7 +187,11 @@ def write_video(res, path, fps: float | None = None) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     log = res.log
     w, h = frame_size(res.extra.get("intrinsics", res.config.camera))
-    fps = float(fps or min(max(res.config.rate_hz, 1.0), 60.0))
+    every = max(int(every), 1)
+    fps = float(fps or min(max(res.config.rate_hz / every, 1.0), 60.0))
+    rows = list(range(0, len(log.t), every))
+    if rows and rows[-1] != len(log.t) - 1:
+        rows.append(len(log.t) - 1)
     pos = log.positions * 1000.0
     goal = _desired_pose(res)[:3, 3] * 1000.0
     tgt = np.asarray(TARGET_POSE)[:3, 3] * 1000.0
@@ -193,7 +200,7 @@ def write_video(res, path, fps: float | None = None) -> Path:
     if not writer.isOpened():
         raise InputError(f"--video: cannot open a video writer for {path}")
     try:
-        for k, view in camera_views(res):
+        for k, view in camera_views(res, rows):
             frame = np.hstack([view, trajectory_panel(panel, pos, k, goal, tgt)])
             writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
     finally:
