@@ -21,7 +21,14 @@ _HELP_ERRORS = tuple(  # "no arguments: show the help" is not an error
 )
 
 __all__ = [
+    "EXIT_STATUS_HELP",
     "CliGroup",
+    "check_viz_outputs",
+    "fence_box_option",
+    "fence_fields",
+    "gains_fields",
+    "pose_key",
+    "standoff_option",
     "camera_option",
     "check_output_dir",
     "check_output_file",
@@ -223,3 +230,84 @@ def interaction_option():
 
 def plane_option(help: str = PLANE_HELP + " (default: the set's)"):
     return typer.Option(None, "--plane", help=help)
+
+
+# Servo commands' helpers (servo sim, compare, tune gains, servo live)
+
+
+def pose_key(pose: str) -> tuple[float, ...]:
+    """``--pose A..E`` -> the Table 5.10 pose (mm, deg)."""
+    from momentvs.setup.lab import POSES_MM_DEG
+
+    key = pose.strip().upper()
+    if key not in POSES_MM_DEG:
+        raise InputError(f"unknown --pose {pose!r}; known: {', '.join(POSES_MM_DEG)}")
+    return POSES_MM_DEG[key]
+
+
+def gains_fields(text: str | None) -> dict:
+    """``--gains``: None (the set's defaults), ``tuned`` (the shipped tuned gains, with their
+    interaction and plane unless given) or numbers -> SimConfig fields."""
+    if text is None:
+        return {"gains": None}
+    if text.strip().lower() == "tuned":
+        return {"gains": None, "tuned": True}
+    return {"gains": parse_numbers(text, "--gains")}
+
+
+def standoff_option():
+    from momentvs.setup.lab import FENCE_STANDOFF_M
+
+    return typer.Option(
+        FENCE_STANDOFF_M * 1e3,
+        "--standoff",
+        help="fence: least height of the camera above the target's plane (mm)",
+    )
+
+
+def fence_box_option():
+    from momentvs.setup.lab import FENCE_BOX_M
+
+    text = ",".join(f"{v * 1e3:g}" for lohi in FENCE_BOX_M for v in lohi)
+    return typer.Option(
+        text,
+        "--fence-box",
+        parser=numbers("--fence-box", 6),
+        help="fence: camera box xmin,xmax,ymin,ymax,zmin,zmax (mm, world)",
+    )
+
+
+def fence_fields(standoff_mm: float, box_mm, fence: bool = True) -> dict:
+    """``--standoff`` (mm) and ``--fence-box`` (mm) -> the SimConfig / LiveOptions fields."""
+    b = tuple(box_mm)
+    if not all(b[i] < b[i + 1] for i in (0, 2, 4)):
+        raise InputError("--fence-box needs xmin < xmax, ymin < ymax, zmin < zmax (mm), got "
+                         + ",".join(f"{v:g}" for v in b))  # fmt: skip
+    box_m = tuple((b[i] / 1e3, b[i + 1] / 1e3) for i in (0, 2, 4))
+    return {"fence": fence, "standoff_m": standoff_mm / 1e3, "fence_box_m": box_m}
+
+
+#: The exit statuses of `servo sim` and `servo live` (servo.loop.EXIT_CODES), for --help.
+EXIT_STATUS_HELP = """Exit status:
+
+\b
+  0    ran to its end (--duration, --stop-converged, a recording's last frame)
+  2    bad input (one line error: ...), nothing ran
+  3    stopped: target lost, or a feature, L or velocity not finite
+  4    stopped by the workspace fence (--standoff, --fence-box)
+  5    stopped by the robot: joint limit, controller silent or refusing
+  6    stopped by the camera: failed, bad frames or stalled
+  128+N  stopped by signal N: 129 SIGHUP, 130 SIGINT (or the preview's q), 143 SIGTERM
+
+A run stopped with 3-6 never counts as converged."""
+
+
+def check_viz_outputs(rerun, video) -> None:
+    """Refuse bad --rerun / --video paths (and a missing rerun-sdk) before a run."""
+    check_output_file(rerun, "--rerun", (".rrd",))
+    check_output_file(video, "--video", (".mp4",))
+    if rerun is not None:
+        import importlib.util
+
+        if importlib.util.find_spec("rerun") is None:
+            raise InputError("--rerun needs rerun-sdk: pip install 'momentvs[viz]'")

@@ -117,7 +117,7 @@ def run_demo(target: str = "pin", servo: bool = True, video=DEMO_VIDEO) -> None:
 
 
 def _servo_comparison(console, target: str, video=None) -> None:
-    from momentvs.cli.servo import _print_compare
+    from momentvs.cli.servo import print_compare
     from momentvs.experiments.compare import compare
     from momentvs.experiments.runs import SimConfig
     from momentvs.setup.reference import servo_metrics
@@ -146,7 +146,7 @@ def _servo_comparison(console, target: str, video=None) -> None:
             kept["run"] = res
 
     result = compare(DEMO_METHODS, DEMO_POSES, base, None, servo_metrics(), progress, keep)
-    _print_compare(result, DEMO_METHODS, DEMO_POSES, console)
+    print_compare(result, DEMO_METHODS, DEMO_POSES, console)
     if "run" in kept:
         from momentvs.viz.video import write_video
 

@@ -15,26 +15,24 @@ from pathlib import Path
 import typer
 
 from momentvs.cli.common import (
+    EXIT_STATUS_HELP,
     camera_option,
     check_output_dir,
+    check_viz_outputs,
     desired_option,
+    fence_box_option,
+    fence_fields,
+    gains_fields,
     gains_option,
     initial_option,
     interaction_option,
     method_option,
     moments_option,
     plane_option,
-    profile_option,
-    target_option,
-)
-from momentvs.cli.servo import (
-    EXIT_STATUS_HELP,
-    _check_viz_outputs,
-    fence_box_option,
-    fence_fields,
-    gains_fields,
     pose_key,
+    profile_option,
     standoff_option,
+    target_option,
 )
 from momentvs.errors import InputError
 
@@ -108,7 +106,7 @@ def live_command(
     elif initial is not None:
         init = tuple(initial)
     check_output_dir(out)
-    _check_viz_outputs(rerun, None)
+    check_viz_outputs(rerun, None)
     opts = LiveOptions(
         camera=camera, robot=robot, method=method, initial=init,
         desired=tuple(desired), duration_s=duration, rate_hz=rate,

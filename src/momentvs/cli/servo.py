@@ -16,39 +16,34 @@ from pathlib import Path
 import typer
 
 from momentvs.cli.common import (
+    EXIT_STATUS_HELP,
     METHODS_HELP,
     camera_option,
     check_output_dir,
     check_output_file,
+    check_viz_outputs,
     desired_option,
+    fence_box_option,
+    fence_fields,
+    gains_fields,
     gains_option,
     initial_option,
     interaction_option,
     method_option,
     moments_option,
     name_list,
-    numbers,
-    parse_numbers,
     plane_option,
+    pose_key,
     profile_option,
     seed_option,
+    standoff_option,
     sub_app,
     target_option,
 )
 from momentvs.errors import InputError, check_number
 from momentvs.setup.lab import POSES_MM_DEG
 
-__all__ = [
-    "EXIT_STATUS_HELP",
-    "compare_command",
-    "fence_box_option",
-    "fence_fields",
-    "gains_fields",
-    "pose_key",
-    "servo_app",
-    "standoff_option",
-    "tune_app",
-]
+__all__ = ["compare_command", "print_compare", "servo_app", "tune_app"]
 
 servo_app = sub_app("Servo the simulated arm or free camera with a feature set (thesis 5.6).")
 tune_app = sub_app("Tune controller gains on simulated runs.")
@@ -61,14 +56,6 @@ def _names(text: str, what: str) -> list[str]:
     return names
 
 
-def pose_key(pose: str) -> tuple[float, ...]:
-    """``--pose A..E`` -> the Table 5.10 pose (mm, deg)."""
-    key = pose.strip().upper()
-    if key not in POSES_MM_DEG:
-        raise InputError(f"unknown --pose {pose!r}; known: {', '.join(POSES_MM_DEG)}")
-    return POSES_MM_DEG[key]
-
-
 def _model_dirs(text: str | None):
     """``--function-models DIR_X,DIR_Y`` -> (DIR_X, DIR_Y), or None."""
     if text is None:
@@ -77,63 +64,6 @@ def _model_dirs(text: str | None):
     if len(parts) != 2 or not all(parts):
         raise InputError(f"--function-models needs DIR_X,DIR_Y, got {text!r}")
     return tuple(parts)
-
-
-def gains_fields(text: str | None) -> dict:
-    """``--gains``: None (the set's defaults), ``tuned`` (the shipped tuned gains, with their
-    interaction and plane unless given) or numbers -> SimConfig fields."""
-    if text is None:
-        return {"gains": None}
-    if text.strip().lower() == "tuned":
-        return {"gains": None, "tuned": True}
-    return {"gains": parse_numbers(text, "--gains")}
-
-
-def standoff_option():
-    from momentvs.setup.lab import FENCE_STANDOFF_M
-
-    return typer.Option(
-        FENCE_STANDOFF_M * 1e3,
-        "--standoff",
-        help="fence: least height of the camera above the target's plane (mm)",
-    )
-
-
-def fence_box_option():
-    from momentvs.setup.lab import FENCE_BOX_M
-
-    text = ",".join(f"{v * 1e3:g}" for lohi in FENCE_BOX_M for v in lohi)
-    return typer.Option(
-        text,
-        "--fence-box",
-        parser=numbers("--fence-box", 6),
-        help="fence: camera box xmin,xmax,ymin,ymax,zmin,zmax (mm, world)",
-    )
-
-
-def fence_fields(standoff_mm: float, box_mm, fence: bool = True) -> dict:
-    """``--standoff`` (mm) and ``--fence-box`` (mm) -> the SimConfig / LiveOptions fields."""
-    b = tuple(box_mm)
-    if not all(b[i] < b[i + 1] for i in (0, 2, 4)):
-        raise InputError("--fence-box needs xmin < xmax, ymin < ymax, zmin < zmax (mm), got "
-                         + ",".join(f"{v:g}" for v in b))  # fmt: skip
-    box_m = tuple((b[i] / 1e3, b[i + 1] / 1e3) for i in (0, 2, 4))
-    return {"fence": fence, "standoff_m": standoff_mm / 1e3, "fence_box_m": box_m}
-
-
-#: The exit statuses of `servo sim` and `servo live` (servo.loop.EXIT_CODES), for --help.
-EXIT_STATUS_HELP = """Exit status:
-
-\b
-  0    ran to its end (--duration, --stop-converged, a recording's last frame)
-  2    bad input (one line error: ...), nothing ran
-  3    stopped: target lost, or a feature, L or velocity not finite
-  4    stopped by the workspace fence (--standoff, --fence-box)
-  5    stopped by the robot: joint limit, controller silent or refusing
-  6    stopped by the camera: failed, bad frames or stalled
-  128+N  stopped by signal N: 129 SIGHUP, 130 SIGINT (or the preview's q), 143 SIGTERM
-
-A run stopped with 3-6 never counts as converged."""
 
 
 def _base_config(**kw):
@@ -167,17 +97,6 @@ def _progress(total: int, label: str, quiet: bool = False):
         prog.update(task, advance=1, item=item)
 
     return prog, advance
-
-
-def _check_viz_outputs(rerun, video) -> None:
-    """Refuse bad --rerun / --video paths (and a missing rerun-sdk) before a run."""
-    check_output_file(rerun, "--rerun", (".rrd",))
-    check_output_file(video, "--video", (".mp4",))
-    if rerun is not None:
-        import importlib.util
-
-        if importlib.util.find_spec("rerun") is None:
-            raise InputError("--rerun needs rerun-sdk: pip install 'momentvs[viz]'")
 
 
 _FRAMES_HELP = "render: RGB frames through the image pipeline; exact: exact moments, no pixels"
@@ -238,7 +157,7 @@ def sim_command(
     else:
         init, label = initial, method
     check_output_dir(out)
-    _check_viz_outputs(rerun, video)
+    check_viz_outputs(rerun, video)
     cfg = _base_config(
         method=method, initial=tuple(init), desired=tuple(desired),
         duration_s=duration, rate_hz=rate, camera=camera, target=target, profile=profile,
@@ -274,7 +193,7 @@ def sim_command(
 sim_command.__doc__ = inspect.cleandoc(sim_command.__doc__) + "\n\n" + EXIT_STATUS_HELP
 
 
-def _print_compare(result: dict, methods, poses, console=None) -> None:
+def print_compare(result: dict, methods, poses, console=None) -> None:
     """Tables 5.12-5.14-shaped tables (units, ours, the thesis' Liu and DNN) and one line a
     run: its convergence, final error and stop reason in words."""
     from rich.console import Console
@@ -361,7 +280,7 @@ def compare_command(
     if gains not in ("default", "tuned"):
         raise InputError(f"--gains must be default or tuned, got {gains!r}")
     check_output_dir(out)
-    _check_viz_outputs(rerun, None)
+    check_viz_outputs(rerun, None)
     if rerun is not None and random:
         raise InputError("--rerun records the Table 5.10 poses' runs, not --random")
     base = _base_config(
@@ -398,7 +317,7 @@ def compare_command(
     if random:
         typer.echo(monte_carlo_markdown(result))
     else:
-        _print_compare(result, ms, ps)
+        print_compare(result, ms, ps)
         if out is not None:
             typer.echo(f"wrote {result['report']}")
             typer.echo(f"wrote {result['report_html']}")
