@@ -307,3 +307,28 @@ def test_fine_tune_from_init_model(trained, data, tmp_path):
     with pytest.raises(InputError, match="cannot start from"):
         train_files(data / "train.npz", data / "val.npz", cfg.replace(shared=(8, 8)),
                     tmp_path / "bad", threads=1, init=data / "model")  # fmt: skip
+
+
+@pytest.mark.parametrize("activation", ["relu", "leaky_relu", "tanh", "sigmoid", "silu"])
+def test_numpy_forward_equals_torch_for_every_activation(activation, data):
+    """The servo's numpy forward pass computes what torch trained, unit by unit."""
+    from momentvs.learn.dnn.model import ACTIVATIONS, DNNModel
+    from momentvs.learn.dnn.train import build_net
+
+    assert activation in ACTIVATIONS
+    cfg = TINY.replace(activation=activation)
+    net = build_net(cfg, seed=3)
+    weights = {k: v.detach().numpy().copy() for k, v in net.state_dict().items()}
+    n_in = len(cfg.input_names)
+    model = DNNModel(cfg, np.zeros(n_in), np.ones(n_in), np.zeros(6), np.ones(6), weights)
+    xn = np.random.default_rng(0).normal(0.0, 2.0, (64, n_in))
+    with torch.no_grad():
+        yt = net(torch.from_numpy(xn.astype(np.float32))).numpy()
+    np.testing.assert_allclose(model.forward_normalized(xn), yt, rtol=1e-5, atol=1e-5)
+
+
+def test_silu_is_x_times_sigmoid():
+    from momentvs.learn.dnn.model import _act
+
+    x = np.array([-30.0, -1.0, 0.0, 0.5, 40.0])
+    np.testing.assert_allclose(_act("silu", x), x / (1.0 + np.exp(-x)), rtol=1e-12, atol=1e-14)

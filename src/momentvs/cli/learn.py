@@ -45,7 +45,7 @@ def train_dnn_command(
         "thesis",
         "--preset",
         help="table5.5, table5.6, table5.7, table5.8, thesis (Fig. 5.5, 1000 epochs) or ours "
-        "(extended inputs, cosine schedule).",
+        "(extended inputs, SiLU units, cosine schedule).",
     ),  # fmt: skip
     epochs: int = typer.Option(None, "--epochs", help="Epochs (preset's default)."),
     batch: int = typer.Option(None, "--batch", help="Batch size (Table 5.1: 512)."),

@@ -48,7 +48,7 @@ __all__ = [
 
 FORMAT = "momentvs-dnn"
 VERSION = 1
-ACTIVATIONS = ("relu", "leaky_relu", "tanh", "sigmoid")
+ACTIVATIONS = ("relu", "leaky_relu", "tanh", "sigmoid", "silu")
 ROTATIONS = ("euler", "r6d")
 LOSSES = ("mse", "l1")
 DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[2] / "data" / "models" / "dnn"
@@ -159,7 +159,7 @@ PRESETS: dict[str, DNNConfig] = {
     "table5.7": DNNConfig("thesis15", (80, 224, 112), (), (), epochs=200),
     "table5.8": DNNConfig(epochs=200),
     "thesis": DNNConfig(),
-    "ours": DNNConfig("extended", schedule="cosine", epochs=120),
+    "ours": DNNConfig("extended", activation="silu", schedule="cosine", epochs=120),
 }
 
 
@@ -170,6 +170,8 @@ def _act(name: str, x: np.ndarray) -> np.ndarray:
         return np.where(x > 0, x, 0.01 * x)
     if name == "tanh":
         return np.tanh(x)
+    if name == "silu":  # x * sigmoid(x) [Elfwing 2018], smooth: a smooth map fits closer
+        return x * (0.5 * (1.0 + np.tanh(0.5 * x)))
     return 0.5 * (1.0 + np.tanh(0.5 * x))  # sigmoid, overflow-free
 
 

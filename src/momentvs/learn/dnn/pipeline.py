@@ -106,8 +106,9 @@ def _chunks(n: float, lo: int) -> int:
 def plan_for(setup: str, budget_min: float, seed: int = 0, model: str = "mlp",
              workers: int = 2) -> Plan:  # fmt: skip
     """The data sizes of a run of ``budget_min`` minutes: about a fifth of the budget renders
-    frames (at :data:`RENDER_RATE`), half of that for training, up to 256k rows; tests of
-    4 lightings from 16 minutes, 2 below."""
+    frames (at :data:`RENDER_RATE`), half of that for training, up to 512k rows (the network's
+    error on rendered frames is mostly their pixel noise, which more rows average); tests of 4
+    lightings from 16 minutes, 2 below."""
     if not (isinstance(budget_min, int | float) and math.isfinite(budget_min)):
         raise InputError(f"--budget-min must be a number of minutes, got {budget_min!r}")
     if budget_min < 3:
@@ -118,7 +119,7 @@ def plan_for(setup: str, budget_min: float, seed: int = 0, model: str = "mlp",
     if workers < 1:
         raise InputError(f"--workers must be >= 1, got {workers}")
     rendered = 0.2 * budget_min * 60.0 * RENDER_RATE
-    n_train = min(_chunks(0.5 * rendered, 4 * CHUNK), 128 * CHUNK)
+    n_train = min(_chunks(0.5 * rendered, 4 * CHUNK), 256 * CHUNK)
     n_val = min(_chunks(0.08 * rendered, 2 * CHUNK), 8 * CHUNK)
     n_refine = min(_chunks(0.12 * rendered, 3 * CHUNK), 15 * CHUNK)
     lightings = 4 if budget_min >= 16 else 2

@@ -62,7 +62,7 @@ __all__ = [
 ]
 
 _ACT = {"relu": nn.ReLU, "leaky_relu": lambda: nn.LeakyReLU(0.01), "tanh": nn.Tanh,
-        "sigmoid": nn.Sigmoid}  # fmt: skip
+        "sigmoid": nn.Sigmoid, "silu": nn.SiLU}  # fmt: skip
 
 
 class PoseNet(nn.Module):
