@@ -186,6 +186,28 @@ def test_tune_gains_reports_what_its_gains_do():
     assert res["held_out"]["default"] == evaluate_gains(res["default_gains"], test, base)
 
 
+def test_tune_gains_with_named_poses_trains_on_them_too(tmp_path):
+    pytest.importorskip("optuna")
+    from momentvs.experiments.tuning import evaluate_gains
+
+    f = tmp_path / "tuned.json"
+    args = ["--method", "pbvs", "--trials", "2", "--train", "1", "--test", "1", "--duration", "3"]
+    args += ["--rate", "10", "--named-poses", "--save-tuned", str(f), "--json", "--workers", "2"]
+    r = runner.invoke(app, ["tune", "gains", *args])
+    assert r.exit_code == 0, r.output
+    res = json.loads(r.stdout)
+    assert res["named_poses"] == list(POSES_MM_DEG)
+    # the training score is over A-E and the one random pose, the held-out pose as without
+    base = SimConfig(method="pbvs", duration_s=3, rate_hz=10, robot="free", frames="exact")
+    poses = random_initial_poses(2, 0)
+    train = [tuple(POSES_MM_DEG[k]) for k in POSES_MM_DEG] + poses[:1]
+    assert res["train_score"] == evaluate_gains(res["best_gains"], train, base)["score"]
+    assert res["held_out"]["best"] == evaluate_gains(res["best_gains"], poses[1:], base)
+    assert load_tuned(f)["pbvs"]["search"]["named_poses"] == list(POSES_MM_DEG)
+    bad = runner.invoke(app, ["tune", "gains", "--method", "pbvs", "--workers", "0"])
+    assert bad.exit_code != 0 and "--workers must be >= 1, got 0" in bad.output
+
+
 def test_tune_gains_saves_a_tuned_file_that_servo_sim_reads(tmp_path):
     pytest.importorskip("optuna")
     f = tmp_path / "tuned.json"

@@ -443,6 +443,11 @@ def tune_gains_command(
     save_tuned: Path = typer.Option(
         None, "--save-tuned", help="merge the best gains into this tuned-gains JSON file"
     ),
+    named: bool = typer.Option(
+        False, "--named-poses", help="also train on the set-up's named initial poses "
+        "(thesis-lab: Table 5.10's A-E); held-out poses stay random"
+    ),  # fmt: skip
+    workers: int = typer.Option(1, "--workers", help="run on K local processes (same results)"),
     as_json: bool = typer.Option(False, "--json", help="print the result as JSON"),
 ) -> None:
     """Search per-feature gains on training poses (Optuna TPE); report on held-out poses.
@@ -463,11 +468,14 @@ def tune_gains_command(
     )  # fmt: skip
     if min(trials, train, test) < 1:
         raise InputError("need --trials, --train and --test >= 1")
+    if workers < 1:
+        raise InputError(f"--workers must be >= 1, got {workers}")
     check_number(high, "--high", 0.0, 100.0, unit="1/s")
     check_number(low, "--low", 0.0, high, hi_open=True, unit="1/s")
     prog, advance = _progress(trials, f"tune {method}")
     with prog:
-        res = tune_gains(base, trials, train, test, seed, (low, high), progress=advance)
+        res = tune_gains(base, trials, train, test, seed, (low, high), progress=advance,
+                         named=named, workers=workers)  # fmt: skip
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "tune.json").write_text(json.dumps(res, indent=1) + "\n")

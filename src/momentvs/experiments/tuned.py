@@ -48,7 +48,8 @@ def save_tuned(result: dict, path) -> Path:
         "held_out": result["held_out"]["best"],
         "held_out_default_gains": result["held_out"]["default"],
         "search": {k: result[k] for k in ("trials", "n_train", "n_test", "seed")}
-        | {"robot": cfg["robot"], "frames": cfg["frames"], "duration_s": cfg["duration_s"]},
+        | {"robot": cfg["robot"], "frames": cfg["frames"], "duration_s": cfg["duration_s"]}
+        | ({"named_poses": result["named_poses"]} if result.get("named_poses") else {}),
     }
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(json.dumps(data, indent=1) + "\n")

@@ -66,11 +66,14 @@ def tune_gains(
     progress: Callable[[str], None] | None = None,
     workers: int = 1,
     dask=None,
+    named: bool = False,
 ) -> dict:
     """Search per-feature gains (log-uniform in ``gain_range``, 1/s) with Optuna's TPE.
 
-    Training and held-out poses are disjoint draws of the Table 3.2 distribution. The
-    objective is the mean :func:`_score` over the training poses; the best gains and the
+    Training and held-out poses are disjoint draws of the Table 3.2 distribution; ``named``
+    adds the set-up's named initial poses (thesis-lab: Table 5.10's A-E) to the training
+    poses, so that the gains are found for the poses that will be reported (held-out poses
+    stay random). The objective is the mean :func:`_score` over the training poses; the best gains and the
     defaults are then evaluated on the held-out poses. Each trial's runs go to ``workers``
     local processes or the ``dask`` cluster (:class:`~momentvs.experiments.parallel.Runner`,
     started once), the trials one after the other: the result does not depend on them.
@@ -88,6 +91,9 @@ def tune_gains(
     fs = template(base.method)
     poses = random_initial_poses(n_train + n_test, seed, base.scene())
     train, test = poses[:n_train], poses[n_train:]
+    names = list(base.scene().initial_poses) if named else []
+    if named:
+        train = [tuple(base.scene().initial_poses[k]) for k in names] + list(train)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sampler = optuna.samplers.TPESampler(seed=seed)
     study = optuna.create_study(direction="minimize", sampler=sampler)
@@ -118,6 +124,7 @@ def tune_gains(
         "trials": trials,
         "n_train": n_train,
         "n_test": n_test,
+        "named_poses": names,
         "seed": seed,
         "config": asdict(base),
     }
