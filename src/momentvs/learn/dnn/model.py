@@ -152,7 +152,9 @@ class DNNConfig:
 
 
 #: Models of thesis 5.5: Tables 5.5 and 5.6 (10 inputs, one head), 5.7 (15 inputs), 5.8/5.9
-#: (parallel branches; 200 and 1000 epochs), and ours (see ``momentvs train dnn --help``).
+#: (parallel branches; 200 and 1000 epochs), and ours (see ``momentvs train dnn --help``): the
+#: extended inputs, a cosine schedule and SiLU units (figures/dnn_activation.py: on exact
+#: moments, about 3 times lower error than ReLU's at the same epochs).
 PRESETS: dict[str, DNNConfig] = {
     "table5.5": DNNConfig("moments10", (80, 224, 112), (), (), epochs=200),
     "table5.6": DNNConfig("moments10", (176, 160, 64), (), (), epochs=200),
