@@ -74,9 +74,10 @@ def tune_gains(
     adds the set-up's named initial poses (thesis-lab: Table 5.10's A-E) to the training
     poses, so that the gains are found for the poses that will be reported (held-out poses
     stay random). The objective is the mean :func:`_score` over the training poses; the best
-    gains and the defaults are then evaluated on the held-out poses. Each trial's runs go to ``workers``
-    local processes or the ``dask`` cluster (:class:`~momentvs.experiments.parallel.Runner`,
-    started once), the trials one after the other: the result does not depend on them.
+    gains and the defaults are then evaluated on the held-out poses. Each trial's runs go to
+    ``workers`` local processes or the ``dask`` cluster (:class:`~momentvs.experiments.
+    parallel.Runner`, started once), the trials one after the other: the result does not
+    depend on them.
     """
     try:
         import optuna
