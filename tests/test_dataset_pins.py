@@ -3,8 +3,8 @@
 The figures below were computed by the code as it stood before the house redesign (commit
 5e17478), with `momentvs dataset generate` and the same arguments: a refactor must give the
 same samples. The byte-for-byte check of the whole file holds where the numerical libraries
-are the ones the pin was made with (numpy 2.4.6, numba 0.68.1); elsewhere the values are
-compared to 1e-12.
+are the ones the pin was made with (numpy 2.4.6, numba 0.68.1) on the kind of CPU it was made
+on (tests/pins.py); elsewhere the values are compared to 1e-12.
 """
 
 import hashlib
@@ -15,6 +15,8 @@ import pytest
 from typer.testing import CliRunner
 
 from momentvs.cli import app
+
+from .pins import PINNING_CPU
 
 PINS = {
     "exact": (
@@ -40,7 +42,8 @@ PINS = {
         "7835a2b6c9b96682e510407dbe4ce74c99f7e30a858a94547413d0d18bb7bc18",
     ),
 }  # fmt: skip
-SAME_LIBRARIES = np.__version__ == "2.4.6" and numba.__version__ == "0.68.1"
+#: the file's bytes are pinned where the libraries and the CPU are those of the pin (tests/pins.py)
+SAME_LIBRARIES = np.__version__ == "2.4.6" and numba.__version__ == "0.68.1" and PINNING_CPU
 
 
 @pytest.mark.parametrize("name", list(PINS))

@@ -53,8 +53,11 @@ def test_shipped_refinement_cuts_the_error_on_new_realistic_frames(realistic):
     model = load_model()
     assert model.refiner is not None  # shipped with the model (refine.json)
     res = evaluate_model(model, realistic)
-    assert res["refined"] and res["average_scaled_mae"] < 0.5 * res["network"]["average_scaled_mae"]
-    assert res["average_scaled_mae"] < 1.5e-3
+    # issue 16's targets on realistic frames: network alone 1.5e-3, refined 1.0e-3; the SiLU
+    # network leaves the refinement a quarter of its error to take (card: 8.8e-4 -> 6.6e-4)
+    assert res["network"]["average_scaled_mae"] < 1.5e-3
+    assert res["refined"] and res["average_scaled_mae"] < 0.85 * res["network"]["average_scaled_mae"]
+    assert res["average_scaled_mae"] < 1.0e-3
     plain = evaluate_model(model, realistic, refine=False)
     assert not plain["refined"] and "network" not in plain
     assert plain["average_scaled_mae"] == res["network"]["average_scaled_mae"]

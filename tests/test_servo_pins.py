@@ -3,8 +3,9 @@
 The numbers below are those of ``/tmp/golden/before/*.json``: the output of ``momentvs servo
 sim ... --json`` of the code before the servo/experiments redesign (each case names its
 command line), the golden capture ``/tmp/golden/capture.sh`` that the redesign was checked
-against (file by file, bit for bit). Here they are compared to 1e-9 relative (times to
-converge, iterations and settings exactly): a change of the loop, a feature set, the law, the
+against (file by file, bit for bit). Here they are compared to 1e-9 relative on the kind of
+CPU they were pinned on (tests/pins.py; looser elsewhere, ``OFF_CPU_REL``), iterations and
+settings exactly: a change of the loop, a feature set, the law, the
 simulated robot or the image pipeline that moves a servo figure shows up here. Where a default
 has changed since (liu's gains and plane, chaumette's interaction matrix), the case gives the
 old setting explicitly, so the pin still checks the same computation.
@@ -17,6 +18,15 @@ import pytest
 
 from momentvs.experiments.runs import SimConfig, run_sim
 from momentvs.setup.lab import POSES_MM_DEG
+
+from .pins import PINNING_CPU
+
+#: Relative tolerance on another kind of CPU than the pins' (tests/pins.py): last-bit rounding
+#: of numba's and OpenBLAS's kernels, measured up to 1e-6 apart on an AMD EPYC; chaumette from
+#: D does not converge (it crosses a saddle for 300 iterations) and amplifies the same rounding
+#: to 16 % there, so off the pins' CPU only its outcome and its figures to 25 % are checked.
+OFF_CPU_REL = {"chaumette_D_free_exact": 0.25}
+OFF_CPU_REL_DEFAULT = 1e-5
 
 #: The model these runs were pinned with: the network shipped before issue 16 (without its
 #: refine.json, so the loop runs the network alone, as it did then).
@@ -217,12 +227,13 @@ CASES = [
 ]
 
 
-def _close(a, b, rel=1e-9, abs_=1e-12):
-    return math.isclose(a, b, rel_tol=rel, abs_tol=abs_)
-
-
 @pytest.mark.parametrize("name, cfg, pin", CASES, ids=[c[0] for c in CASES])
 def test_servo_figures_are_pinned(name, cfg, pin):
+    rel = 1e-9 if PINNING_CPU else OFF_CPU_REL.get(name, OFF_CPU_REL_DEFAULT)
+
+    def _close(a, b):
+        return math.isclose(a, b, rel_tol=rel, abs_tol=1e-12)
+
     s = run_sim(SimConfig(**cfg)).summary
     assert s["iterations"] == pin["iterations"] and s["stop_reason"] == pin["stop_reason"]
     assert s["converged"] is pin["converged"]
