@@ -43,7 +43,7 @@ PINS = {
     ),
 }  # fmt: skip
 #: the file's bytes are pinned where the libraries and the CPU are those of the pin (tests/pins.py)
-SAME_LIBRARIES = np.__version__ == "2.4.6" and numba.__version__ == "0.68.1" and PINNING_CPU
+SAME_PLATFORM = np.__version__ == "2.4.6" and numba.__version__ == "0.68.1" and PINNING_CPU
 
 
 @pytest.mark.parametrize("name", list(PINS))
@@ -61,5 +61,5 @@ def test_generated_data_set_equals_the_pinned_one(name, tmp_path):
     i = int(np.flatnonzero(v)[want["row"]])
     m = d["m"][i]
     np.testing.assert_allclose((m[0, 0], m[1, 0], m[2, 1]), want["m"], rtol=1e-12)
-    if SAME_LIBRARIES:
+    if SAME_PLATFORM:
         assert hashlib.sha256(out.read_bytes()).hexdigest() == sha

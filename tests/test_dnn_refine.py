@@ -55,8 +55,9 @@ def test_shipped_refinement_cuts_the_error_on_new_realistic_frames(realistic):
     res = evaluate_model(model, realistic)
     # issue 16's targets on realistic frames: network alone 1.5e-3, refined 1.0e-3; the SiLU
     # network leaves the refinement a quarter of its error to take (card: 8.8e-4 -> 6.6e-4)
-    assert res["network"]["average_scaled_mae"] < 1.5e-3
-    assert res["refined"] and res["average_scaled_mae"] < 0.85 * res["network"]["average_scaled_mae"]
+    network = res["network"]["average_scaled_mae"]
+    assert network < 1.5e-3
+    assert res["refined"] and res["average_scaled_mae"] < 0.85 * network
     assert res["average_scaled_mae"] < 1.0e-3
     plain = evaluate_model(model, realistic, refine=False)
     assert not plain["refined"] and "network" not in plain

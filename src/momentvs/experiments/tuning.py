@@ -92,9 +92,9 @@ def tune_gains(
     fs = template(base.method)
     poses = random_initial_poses(n_train + n_test, seed, base.scene())
     train, test = poses[:n_train], poses[n_train:]
-    names = list(base.scene().initial_poses) if named else []
-    if named:
-        train = [tuple(base.scene().initial_poses[k]) for k in names] + list(train)
+    named_poses = base.scene().initial_poses if named else {}
+    names = list(named_poses)
+    train = [tuple(p) for p in named_poses.values()] + list(train)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sampler = optuna.samplers.TPESampler(seed=seed)
     study = optuna.create_study(direction="minimize", sampler=sampler)
