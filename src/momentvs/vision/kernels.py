@@ -19,7 +19,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["block_moments", "coverage_block_moments"]
+__all__ = ["block_moments", "colour_fit", "coverage_block_moments"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 _jit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -226,50 +226,86 @@ def block_moments(rows, words, width, u0, v0, oxp, oyp, fx, fy, cx, cy, point, o
 
 
 @_jit
+def colour_fit(colour, mask, min_spread, out):
+    """The affine colour model ``c(u, v) = c0 + G (u - u0, v - v0)`` of the pixels where
+    ``mask`` is set, by least squares: ``out`` (3, 4) gets per channel ``c0, G_u, G_v`` and, in
+    row 0 column 3 / row 1 column 3, ``u0, v0`` (block pixel coordinates; row 2 column 3 the
+    pixel count). A gradient is left 0 where the determinant of the pixels' position covariance is
+    at most ``min_spread`` (px^4: too few pixels, or all in a line)."""
+    h, w = mask.shape
+    n = 0
+    su = sv = suu = suv = svv = 0.0
+    sc = np.zeros(3)
+    suc = np.zeros(3)
+    svc = np.zeros(3)
+    for v in range(h):
+        for c in range(w):
+            if mask[v, c] != 0:
+                n += 1
+                su += c
+                sv += v
+                suu += c * c
+                suv += c * v
+                svv += v * v
+                for k in range(3):
+                    x = colour[v, c, k]
+                    sc[k] += x
+                    suc[k] += c * x
+                    svc[k] += v * x
+    out[:] = 0.0
+    out[2, 3] = n
+    if n == 0:
+        return
+    mu, mv = su / n, sv / n
+    cuu, cuv, cvv = suu / n - mu * mu, suv / n - mu * mv, svv / n - mv * mv
+    det = cuu * cvv - cuv * cuv
+    out[0, 3], out[1, 3] = mu, mv
+    for k in range(3):
+        mk = sc[k] / n
+        out[k, 0] = mk
+        if det > min_spread:
+            a, b = suc[k] / n - mu * mk, svc[k] / n - mv * mk  # cov(c, u), cov(c, v)
+            out[k, 1] = (a * cvv - b * cuv) / det
+            out[k, 2] = (b * cuu - a * cuv) / det
+
+
+@_jit
 def coverage_block_moments(
-    colour, inner, outer, ring, u0, v0, oxp, oyp, fx, fy, cx, cy, point, out
+    colour, inner, outer, ring, u0, v0, oxp, oyp, fx, fy, cx, cy, point, min_spread, out
 ):
     """Moments of the coverage image of a block (the pipeline's ``moments="coverage"``).
 
     ``colour`` (h, w, 3) uint8 and the masks ``inner`` (certainly target), ``outer`` (target or
     its edge band) and ``ring`` (certainly plate), (h, w) uint8, all of one block whose first
-    pixel is frame pixel (u0, v0). The target colour t and the plate colour p are the mean
-    colours over ``inner`` and ``ring``; a band pixel of colour c counts its share
-    ``clip((c - p).(t - p) / |t - p|^2, 0, 1)``, an inner pixel 1, any other 0. ``out`` and the
-    other arguments as in :func:`block_moments`. Returns False (``out`` untouched) when either
-    mask is empty or t and p are less than 10 levels apart.
+    pixel is frame pixel (u0, v0). The target colour t(u, v) and the plate colour p(u, v) are
+    affine models (:func:`colour_fit`, ``min_spread``) of the colours over ``inner`` and ``ring``, so that a
+    lighting gradient across the target does not move its edge; a band pixel of colour c counts
+    its share ``clip((c - p).(t - p) / |t - p|^2, 0, 1)`` (with the mean colours where the two
+    models come within 10 levels of each other), an inner pixel 1, any other 0. ``out`` and
+    the other arguments as in :func:`block_moments`. Returns False (``out`` untouched) when
+    either mask is empty or the mean colours are less than 10 levels apart.
     """
     h, w = inner.shape
-    st = np.zeros(3)
-    sp = np.zeros(3)
-    nt = 0
-    np_ = 0
-    for v in range(h):
-        for c in range(w):
-            if inner[v, c] != 0:
-                nt += 1
-                for k in range(3):
-                    st[k] += colour[v, c, k]
-            elif ring[v, c] != 0:
-                np_ += 1
-                for k in range(3):
-                    sp[k] += colour[v, c, k]
-    if nt == 0 or np_ == 0:
+    tm = np.empty((3, 4))
+    pm = np.empty((3, 4))
+    colour_fit(colour, inner, min_spread, tm)
+    colour_fit(colour, ring, min_spread, pm)
+    if tm[2, 3] == 0 or pm[2, 3] == 0:
         return False
-    d = np.empty(3)
+    dg = np.empty(3)  # the mean colours' direction and offset: the fallback
     dd = 0.0
     pd = 0.0
     for k in range(3):
-        t = st[k] / nt
-        p = sp[k] / np_
-        d[k] = t - p
-        dd += d[k] * d[k]
-        pd += p * d[k]
+        dg[k] = tm[k, 0] - pm[k, 0]
+        dd += dg[k] * dg[k]
+        pd += pm[k, 0] * dg[k]
     if dd < 100.0:
         return False
     for k in range(3):
-        d[k] /= dd
+        dg[k] /= dd
     off = pd / dd
+    d = np.empty(3)
+    pl = np.empty(3)
     n = out.shape[1]
     ox = (oxp - cx) / fx
     oy = (oyp - cy) / fy
@@ -293,7 +329,20 @@ def coverage_block_moments(
                 some = True
                 continue
             if outer[v, c] != 0:
-                s = colour[v, c, 0] * d[0] + colour[v, c, 1] * d[1] + colour[v, c, 2] * d[2] - off
+                ld = 0.0
+                for k in range(3):
+                    pl[k] = pm[k, 0] + pm[k, 1] * (c - pm[0, 3]) + pm[k, 2] * (v - pm[1, 3])
+                    tl = tm[k, 0] + tm[k, 1] * (c - tm[0, 3]) + tm[k, 2] * (v - tm[1, 3])
+                    d[k] = tl - pl[k]
+                    ld += d[k] * d[k]
+                if ld >= 100.0:
+                    s = 0.0
+                    for k in range(3):
+                        s += (colour[v, c, k] - pl[k]) * d[k]
+                    s /= ld
+                else:
+                    s = (colour[v, c, 0] * dg[0] + colour[v, c, 1] * dg[1]
+                         + colour[v, c, 2] * dg[2] - off)  # fmt: skip
                 if s > 0.0:
                     if s > 1.0:
                         s = 1.0

@@ -17,7 +17,10 @@ Beyond the thesis, ``PipelineConfig(moments="coverage")`` keeps steps 1-5 for de
 validity but takes the moments of a coverage image: pixels well inside the mask count 1,
 pixels more than 2 px outside 0, and each pixel of the 2 px band either side of the mask's edge
 counts its share of the target, read from its colour between the target's and the plate's
-(both measured in the frame: the mean colour inside the eroded mask and on a ring 3 px out).
+there (both measured in the frame: affine models, a mean colour and its gradient across the
+block, fitted to the pixels inside the eroded mask and on a ring 3 px out, so that a lighting
+gradient across the target does not move its edge; with the mean colours alone it did, by a
+bias of the moments that a pose estimate reads as a tilt: figures/coverage_colour.py).
 On anti-aliased frames that is 1-2 orders of magnitude closer to the exact region moments than
 the binary mask (:func:`~momentvs.moments.coverage_moments`).
 
@@ -67,6 +70,9 @@ __all__ = ["ImagePipeline", "PipelineConfig", "Verdict", "VisionResult"]
 MOMENT_MODES = ("binary", "coverage")
 _BAND = np.ones((5, 5), np.uint8)  # the coverage band: 2 px either side of the mask's edge
 _RING = np.ones((7, 7), np.uint8)  # the plate colour is read 3 px outside the mask
+#: Coverage colour models: a class of pixels whose positions spread less than this (the
+#: determinant of their covariance, px^4) keeps its mean colour without a gradient.
+MIN_SPREAD = 4.0
 _PAD = 2  # pixels around the in-range pixels that keep erosion + dilation (3x3) exact
 
 
@@ -249,6 +255,27 @@ _COVERAGE: list = []
 def _coverage_kernel():
     """:func:`momentvs.vision.kernels.coverage_block_moments` (numba, on first use), or None."""
     return lazy_kernel(_COVERAGE, "momentvs.vision.kernels", "coverage_block_moments")
+
+
+def _colour_model(colour, mask):
+    """(mean colour (3,), gradient (3, 2) per pixel in u and v, mean position (2,)) of the
+    pixels where ``mask`` is set: the least-squares affine model of
+    :func:`momentvs.vision.kernels.colour_fit` (its numpy reference)."""
+    v, u = np.nonzero(mask)
+    c = colour[v, u].astype(float)
+    pos = np.stack([u, v], 1).astype(float)
+    mean, centre = c.mean(0), pos.mean(0)
+    cov = np.cov(pos.T, bias=True) if len(pos) > 1 else np.zeros((2, 2))
+    grad = np.zeros((3, 2))
+    if np.linalg.det(cov) > MIN_SPREAD:
+        grad = np.linalg.solve(cov, ((pos - centre).T @ (c - mean) / len(c))).T
+    return mean, grad, centre
+
+
+def _colour_at(model, uu, vv):
+    """The colour (h, w, 3) of an affine ``model`` (:func:`_colour_model`) at pixels uu, vv."""
+    mean, grad, (u0, v0) = model
+    return mean + (uu - u0)[..., None] * grad[:, 0] + (vv - v0)[..., None] * grad[:, 1]
 
 
 class ImagePipeline:
@@ -526,20 +553,26 @@ class ImagePipeline:
             centre = (x0 + 0.5 * (x1 - x0 - 1), y0 + 0.5 * (y1 - y0 - 1))
             ok = kernel(
                 colour, inner, outer, ring, x0, y0, centre[0], centre[1], K.fx, K.fy, K.cx, K.cy,
-                cfg.pixel == "point", out,
+                cfg.pixel == "point", MIN_SPREAD, out,
             )  # fmt: skip
             return Moments(out[0], out[1], cfg.order, False) if ok else None
         if not (cv2.countNonZero(inner) and cv2.countNonZero(ring)):
             return None
-        t = np.array(cv2.mean(colour, mask=inner)[:3])
-        p = np.array(cv2.mean(colour, mask=ring)[:3])
-        d = t - p
+        t, p = _colour_model(colour, inner), _colour_model(colour, ring)
+        d = t[0] - p[0]
         dd = float(d @ d)
         if dd < 100.0:  # under 10 levels of contrast: a colour share means nothing
             return None
-        # share = (c - p).d / |d|^2, clipped to [0, 1]; 1 inside the band, 0 outside it
-        m = np.append(d / dd, -float(p @ d) / dd)[None].astype(np.float32)
-        share = cv2.transform(colour.astype(np.float32), m)
+        # share = (c - p).d / |d|^2 with the local models of t and p (the mean colours where
+        # they come within 10 levels of each other), clipped to [0, 1]
+        vv, uu = np.mgrid[0 : y1 - y0, 0 : x1 - x0]
+        tl, pl = _colour_at(t, uu, vv), _colour_at(p, uu, vv)
+        dl = tl - pl
+        ld = np.einsum("...k,...k->...", dl, dl)
+        c = colour.astype(float)
+        near = ld < 100.0
+        dl[near], pl[near], ld[near] = d, p[0], dd
+        share = (np.einsum("...k,...k->...", c - pl, dl) / ld).astype(np.float32)
         np.clip(share, 0.0, 1.0, out=share)
         weights = cv2.multiply(share, outer, scale=1.0 / 255.0, dtype=cv2.CV_32F)
         weights = cv2.max(weights, cv2.multiply(inner, 1.0 / 255.0, dtype=cv2.CV_32F))
