@@ -28,6 +28,7 @@ figures: $(STAMP)
 	$(BIN)/python figures/own_setup.py --out docs/own_setup.md
 	$(BIN)/python figures/capture.py --out docs/capture.md
 	$(BIN)/python figures/depth_plane.py --out docs/depth_plane.md
+	$(BIN)/python figures/coverage_colour.py --out docs/coverage_colour.md
 	$(BIN)/python figures/dnn_activation.py --out docs/dnn_activation.md
 	$(BIN)/python figures/pipeline_marker.py --out docs/pipeline_marker.md
 	$(BIN)/python figures/cnn_vs_mlp.py --out docs/cnn_vs_mlp.md --budget-min 10

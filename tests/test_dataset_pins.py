@@ -5,6 +5,10 @@ The figures below were computed by the code as it stood before the house redesig
 same samples. The byte-for-byte check of the whole file holds where the numerical libraries
 are the ones the pin was made with (numpy 2.4.6, numba 0.68.1) on the kind of CPU it was made
 on (tests/pins.py); elsewhere the values are compared to 1e-12.
+
+``render_realistic_coverage`` was pinned again when the coverage image's colours became affine
+models (figures/coverage_colour.py): its moments moved by design (m00 sum 9.5805 -> 9.5787), on
+an AMD EPYC (:data:`PIN_CPU`).
 """
 
 import hashlib
@@ -16,7 +20,7 @@ from typer.testing import CliRunner
 
 from momentvs.cli import app
 
-from .pins import PINNING_CPU
+from .pins import PINNING_CPU, cpu_vendor
 
 PINS = {
     "exact": (
@@ -36,14 +40,23 @@ PINS = {
     "render_realistic_coverage": (
         ["--n", "200", "--seed", "4", "--render", "--profile", "realistic", "--moments",
          "coverage"],
-        dict(n=200, valid=200, m00_sum=9.580487919515686, row=3,
-             m=(0.05013500315598559, 0.0005051115883752204, 2.63264013195117e-05),
+        dict(n=200, valid=200, m00_sum=9.578675984569195, row=3,
+             m=(0.05012658451607822, 0.0005146825168968483, 2.6360566275381734e-05),
              area_px_sum=3525521.0, source="render", profile="realistic"),
-        "7835a2b6c9b96682e510407dbe4ce74c99f7e30a858a94547413d0d18bb7bc18",
+        "5168f0c9783ce1b8a55df0b5f47c864886178bb9393c984083a68fd280e5d9c0",
     ),
 }  # fmt: skip
-#: the file's bytes are pinned where the libraries and the CPU are those of the pin (tests/pins.py)
-SAME_PLATFORM = np.__version__ == "2.4.6" and numba.__version__ == "0.68.1" and PINNING_CPU
+#: The CPU vendor a pin was made on, where it is not the pinning CPU of tests/pins.py.
+PIN_CPU = {"render_realistic_coverage": "AuthenticAMD"}
+SAME_LIBRARIES = np.__version__ == "2.4.6" and numba.__version__ == "0.68.1"
+
+
+def same_platform(name: str) -> bool:
+    """Whether the file's bytes of pin ``name`` can be compared: the libraries and the CPU are
+    those it was made with (tests/pins.py)."""
+    if not SAME_LIBRARIES:
+        return False
+    return cpu_vendor() == PIN_CPU[name] if name in PIN_CPU else PINNING_CPU
 
 
 @pytest.mark.parametrize("name", list(PINS))
@@ -61,5 +74,5 @@ def test_generated_data_set_equals_the_pinned_one(name, tmp_path):
     i = int(np.flatnonzero(v)[want["row"]])
     m = d["m"][i]
     np.testing.assert_allclose((m[0, 0], m[1, 0], m[2, 1]), want["m"], rtol=1e-12)
-    if SAME_PLATFORM:
+    if same_platform(name):
         assert hashlib.sha256(out.read_bytes()).hexdigest() == sha

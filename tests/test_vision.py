@@ -341,15 +341,78 @@ def test_coverage_moments_track_like_full_frames_and_fall_back_without_contrast(
         PipelineConfig(moments="soft")
 
 
+def _graded_frame(poly, gradient):
+    """A frame of the polygon ``poly`` (pixels) by its exact area coverage, the marker's and the
+    plate's colours both scaled by ``1 + gradient . (u - 320, v - 240)`` (a lighting gradient)."""
+    from momentvs.sim.coverage import coverage
+
+    cov = coverage(poly, (0, 0, 640, 480))
+    v, u = np.mgrid[0:480, 0:640]
+    light = 1.0 + gradient[0] * (u - 320) + gradient[1] * (v - 240)
+    t, p = np.array(RED, float), np.array((40, 60, 150), float)
+    img = (cov[..., None] * t + (1 - cov[..., None]) * p) * light[..., None]
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def test_affine_coverage_colours_keep_the_edge_under_a_lighting_gradient():
+    poly = np.array([[250.3, 180.6], [400.2, 200.1], [380.7, 330.4], [300.1, 300.9],
+                     [262.8, 320.2]])  # fmt: skip
+    from momentvs.moments import polygon_moments
+
+    ex = polygon_moments((poly - (K.cx, K.cy)) / (K.fx, K.fy), order=5)
+    cfg = dict(lower=(150, 15, 20), upper=(255, 45, 55), moments="coverage")
+    errs = {}
+    for colours in ("affine", "mean"):
+        pipe = ImagePipeline(PipelineConfig(**cfg, coverage_colour=colours), K)
+        for g in ((0.0, 0.0), (0.0012, -0.0009)):
+            m = pipe.process(_graded_frame(poly, g), full_frame=True).moments
+            errs[colours, g[0] > 0] = (abs(m.m00 / ex.m00 - 1),
+                                       np.hypot((m.xg - ex.xg) * K.fx, (m.yg - ex.yg) * K.fy))
+    # uniform light: both read the edge to the colours' rounding; a gradient of 18 % across
+    # the marker moves the mean colours' edge (measured: centroid 0.083 px, area 0.11 %) and
+    # not the affine models' (0.0002 px, 1e-5)
+    for colours in ("affine", "mean"):
+        assert errs[colours, False][0] < 1e-5 and errs[colours, False][1] < 0.001
+    assert errs["affine", True][0] < 5e-5 and errs["affine", True][1] < 0.002
+    assert errs["mean", True][1] > 0.05 and errs["mean", True][0] > 5e-4
+    with pytest.raises(InputError, match="coverage_colour must be"):
+        PipelineConfig(coverage_colour="local")
+
+
+def test_colour_fit_equals_its_numpy_reference_and_drops_a_gradient_it_cannot_see():
+    from momentvs.vision.kernels import colour_fit
+    from momentvs.vision.pipeline import MIN_SPREAD, _colour_model
+
+    rng = np.random.default_rng(3)
+    colour = rng.integers(0, 256, (30, 40, 3)).astype(np.uint8)
+    colour[..., 0] = np.clip(np.arange(40) * 5 + 10, 0, 255)  # a gradient in u on red
+    blob, line = np.zeros((30, 40), np.uint8), np.zeros((30, 40), np.uint8)
+    blob[5:25, 3:30] = 1
+    line[12, 4:36] = 1  # all in a row: no gradient in v can be read, so none at all
+    for mask in (blob, line):
+        out = np.empty((3, 4))
+        colour_fit(colour, mask, MIN_SPREAD, out)
+        mean, grad, centre = _colour_model(colour, mask)
+        np.testing.assert_allclose(out[:, 0], mean, rtol=1e-12)
+        np.testing.assert_allclose(out[:, 1:3], grad, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose((out[0, 3], out[1, 3]), centre, rtol=1e-12)
+        assert out[2, 3] == mask.sum()
+    assert abs(_colour_model(colour, blob)[1][0, 0] - 5.0) < 1e-9  # the red gradient, exactly
+    assert not _colour_model(colour, line)[1].any()
+
+
 @pytest.mark.parametrize("profile", ["clean", "realistic"])
 @pytest.mark.parametrize("pixel", ["area", "point"])
-def test_compiled_coverage_moments_equal_the_numpy_reference(profile, pixel, monkeypatch):
+@pytest.mark.parametrize("colours", ["affine", "mean"])
+def test_compiled_coverage_moments_equal_the_numpy_reference(profile, pixel, colours,
+                                                             monkeypatch):  # fmt: skip
     import momentvs.vision.pipeline as vision
 
     frame = Renderer("pin", K, profile, seed=6).render(
         camera_pose=pose_from_thesis(320, 20, 350, 175, 4, 30)
     )
-    pipe = ImagePipeline(PipelineConfig.for_target("pin", moments="coverage", pixel=pixel), K)
+    pipe = ImagePipeline(PipelineConfig.for_target("pin", moments="coverage", pixel=pixel,
+                                                   coverage_colour=colours), K)  # fmt: skip
     compiled = pipe.process(frame, full_frame=True).moments
     monkeypatch.setattr(vision, "_COVERAGE", [None])
     reference = pipe.process(frame, full_frame=True).moments

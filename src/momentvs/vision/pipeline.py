@@ -52,6 +52,7 @@ tracked moments agree with the full frame's to about 1e-4 of their value (tested
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -68,6 +69,7 @@ from momentvs.vision.undistort import UNDISTORT_METHODS, undistorted_moments
 __all__ = ["ImagePipeline", "PipelineConfig", "Verdict", "VisionResult"]
 
 MOMENT_MODES = ("binary", "coverage")
+COVERAGE_COLOURS = ("affine", "mean")
 _BAND = np.ones((5, 5), np.uint8)  # the coverage band: 2 px either side of the mask's edge
 _RING = np.ones((7, 7), np.uint8)  # the plate colour is read 3 px outside the mask
 #: Coverage colour models: a class of pixels whose positions spread less than this (the
@@ -110,6 +112,10 @@ class PipelineConfig:
         Pixel model of :func:`~momentvs.moments.mask_moments`.
     moments : "binary" or "coverage"
         Step 6 on the binary mask (thesis) or on the coverage image of the module docstring.
+    coverage_colour : "affine" or "mean"
+        The coverage image's target and plate colours: affine models across the block (a
+        lighting gradient does not move the edge) or their mean colours (this package before
+        figures/coverage_colour.py measured the difference).
     undistort : "map", "contour" or "none"
         How step 6 removes a camera's lens distortion (:mod:`momentvs.vision.undistort`);
         without distortion it does nothing.
@@ -148,6 +154,7 @@ class PipelineConfig:
     order: int = 5
     pixel: str = "area"
     moments: str = "binary"
+    coverage_colour: str = "affine"
     undistort: str = "map"
     tracking: bool = True
     roi_margin_px: int = 8
@@ -174,6 +181,9 @@ class PipelineConfig:
             raise InputError(f"pixel must be 'area' or 'point', got {self.pixel!r}")
         if self.moments not in MOMENT_MODES:
             raise InputError(f"moments must be 'binary' or 'coverage', got {self.moments!r}")
+        if self.coverage_colour not in COVERAGE_COLOURS:
+            raise InputError(f"coverage_colour must be 'affine' or 'mean', got "
+                             f"{self.coverage_colour!r}")  # fmt: skip
         if self.undistort not in UNDISTORT_METHODS:
             raise InputError(
                 f"undistort must be 'map', 'contour' or 'none', got {self.undistort!r}"
@@ -257,17 +267,18 @@ def _coverage_kernel():
     return lazy_kernel(_COVERAGE, "momentvs.vision.kernels", "coverage_block_moments")
 
 
-def _colour_model(colour, mask):
+def _colour_model(colour, mask, min_spread=MIN_SPREAD):
     """(mean colour (3,), gradient (3, 2) per pixel in u and v, mean position (2,)) of the
     pixels where ``mask`` is set: the least-squares affine model of
-    :func:`momentvs.vision.kernels.colour_fit` (its numpy reference)."""
+    :func:`momentvs.vision.kernels.colour_fit` (its numpy reference; no gradient where the
+    positions' covariance has a determinant of at most ``min_spread``)."""
     v, u = np.nonzero(mask)
     c = colour[v, u].astype(float)
     pos = np.stack([u, v], 1).astype(float)
     mean, centre = c.mean(0), pos.mean(0)
     cov = np.cov(pos.T, bias=True) if len(pos) > 1 else np.zeros((2, 2))
     grad = np.zeros((3, 2))
-    if np.linalg.det(cov) > MIN_SPREAD:
+    if np.linalg.det(cov) > min_spread:
         grad = np.linalg.solve(cov, ((pos - centre).T @ (c - mean) / len(c))).T
     return mean, grad, centre
 
@@ -302,6 +313,8 @@ class ImagePipeline:
         self.intrinsics = resolve_intrinsics(intrinsics)
         # step 6 through the lens: the moments of the ideal image (module docstring)
         self._lens = self.intrinsics.distorted and self.config.undistort != "none"
+        # the colour models' spread limit: none reached with the mean colours (no gradient)
+        self._spread = MIN_SPREAD if self.config.coverage_colour == "affine" else math.inf
         if self._lens and (self.intrinsics.width is None or self.intrinsics.height is None):
             raise InputError("a camera with lens distortion needs its image size (width, height)")
         k = self.config.kernel_size
@@ -553,12 +566,12 @@ class ImagePipeline:
             centre = (x0 + 0.5 * (x1 - x0 - 1), y0 + 0.5 * (y1 - y0 - 1))
             ok = kernel(
                 colour, inner, outer, ring, x0, y0, centre[0], centre[1], K.fx, K.fy, K.cx, K.cy,
-                cfg.pixel == "point", MIN_SPREAD, out,
+                cfg.pixel == "point", self._spread, out,
             )  # fmt: skip
             return Moments(out[0], out[1], cfg.order, False) if ok else None
         if not (cv2.countNonZero(inner) and cv2.countNonZero(ring)):
             return None
-        t, p = _colour_model(colour, inner), _colour_model(colour, ring)
+        t, p = (_colour_model(colour, m, self._spread) for m in (inner, ring))
         d = t[0] - p[0]
         dd = float(d @ d)
         if dd < 100.0:  # under 10 levels of contrast: a colour share means nothing
