@@ -126,8 +126,9 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / "hook.json").write_text(json.dumps(HOOK))
         (Path(tmp) / "setup.json").write_text(json.dumps(SETUP))
+        hook = str(Path(tmp) / "setup.json")
         for label, setup in (("pin (thesis-lab)", "thesis-lab"),
-                             ("hook (figures/pipeline_marker.py)", str(Path(tmp) / "setup.json"))):  # fmt: skip
+                             ("hook (figures/pipeline_marker.py)", hook)):  # fmt: skip
             sets = []
             for seed in SEEDS:
                 sets.append(readings(setup, seed, args.n))
