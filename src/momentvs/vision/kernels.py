@@ -282,8 +282,9 @@ def coverage_block_moments(
     ``ring``, so that a lighting gradient across the target does not move its edge; a band
     pixel of colour c counts its share ``clip((c - p).(t - p) / |t - p|^2, 0, 1)`` (with the
     mean colours where the two models come within 10 levels of each other), an inner pixel 1,
-    any other 0. ``out`` and the other arguments as in :func:`block_moments`. Returns False (``out`` untouched) when
-    either mask is empty or the mean colours are less than 10 levels apart.
+    any other 0. ``out`` and the other arguments as in :func:`block_moments`. Returns False
+    (``out`` untouched) when either mask is empty or the mean colours are less than 10 levels
+    apart.
     """
     h, w = inner.shape
     tm = np.empty((3, 4))
