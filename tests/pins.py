@@ -1,6 +1,7 @@
 """Where the pinned figures were computed, so that a pin is bit for bit only there.
 
-The pins (``test_dataset_pins``, ``test_servo_pins``) were taken on an Intel Xeon. numba
+The pins (``test_dataset_pins``, ``test_servo_pins``) were taken on an Intel Xeon, except those
+a test's ``PIN_CPU`` names (pinned again, on that vendor's CPU, after a change by design). numba
 compiles for the host CPU and OpenBLAS picks its kernels by CPU, so on another CPU the same
 code rounds differently in the last bits (seen on an AMD EPYC: data-set files with other
 bytes but the same moments to 1e-12, servo figures 1e-10 to 1e-6 apart, and a servo run that

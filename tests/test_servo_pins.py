@@ -19,7 +19,7 @@ import pytest
 from momentvs.experiments.runs import SimConfig, run_sim
 from momentvs.setup.lab import POSES_MM_DEG
 
-from .pins import PINNING_CPU
+from .pins import PINNING_CPU, cpu_vendor
 
 #: Relative tolerance on another kind of CPU than the pins' (tests/pins.py): last-bit rounding
 #: of numba's and OpenBLAS's kernels, measured up to 1e-6 apart on an AMD EPYC; chaumette from
@@ -27,6 +27,8 @@ from .pins import PINNING_CPU
 #: to 16 % there, so off the pins' CPU only its outcome and its figures to 25 % are checked.
 OFF_CPU_REL = {"chaumette_D_free_exact": 0.25}
 OFF_CPU_REL_DEFAULT = 1e-5
+#: The CPU vendor a case was pinned on, where it is not the pinning CPU of tests/pins.py.
+PIN_CPU = {"dnn_A_denso_real": "AuthenticAMD"}
 
 #: The model these runs were pinned with: the network shipped before issue 16 (without its
 #: refine.json, so the loop runs the network alone, as it did then).
@@ -185,7 +187,8 @@ CASES = [
         },
     ),
     # momentvs servo sim --method dnn --pose A --robot denso --frames render --profile realistic
-    #   --duration 5 --json
+    #   --duration 5 --json; pinned again when the coverage image's colours became affine
+    #   models (its moments moved by design), on an AMD EPYC (PIN_CPU)
     (
         "dnn_A_denso_real",
         dict(
@@ -203,22 +206,22 @@ CASES = [
             "iterations": 150,
             "stop_reason": "duration",
             "final_error": {
-                "x_mm": -3.7944915304324867,
-                "y_mm": -21.427920785503176,
-                "z_mm": -62.222225322789036,
-                "rx_deg": 4.7331818060354465,
-                "ry_deg": 5.180619067320009,
-                "rz_deg": 6.40306045885751,
+                "x_mm": -3.9018592477944036,
+                "y_mm": -22.190853168575835,
+                "z_mm": -62.20944772497494,
+                "rx_deg": 5.0808229878040265,
+                "ry_deg": 5.237386827634566,
+                "rz_deg": 6.384007949302315,
             },
             "rms_pose_error": {
-                "x": 5.108363873553256,
-                "y": 29.027958254439657,
-                "z": 86.84650075536806,
-                "rx": 8.95562169416558,
-                "ry": 8.218094562754255,
-                "rz": 10.979583270757622,
+                "x": 5.1595686849752855,
+                "y": 29.405253362170836,
+                "z": 86.83847391974865,
+                "rx": 9.125668010853758,
+                "ry": 8.245391167094457,
+                "rz": 10.975581941305489,
             },
-            "path_length_ratio": 0.44810843252362775,
+            "path_length_ratio": 0.4463447652322978,
             "gains": [0.09, 0.09, 0.12, 0.1719, 0.1719, 0.1719],
             "interaction": "current",
             "plane": "pose",
@@ -229,7 +232,8 @@ CASES = [
 
 @pytest.mark.parametrize("name, cfg, pin", CASES, ids=[c[0] for c in CASES])
 def test_servo_figures_are_pinned(name, cfg, pin):
-    rel = 1e-9 if PINNING_CPU else OFF_CPU_REL.get(name, OFF_CPU_REL_DEFAULT)
+    own_cpu = cpu_vendor() == PIN_CPU[name] if name in PIN_CPU else PINNING_CPU
+    rel = 1e-9 if own_cpu else OFF_CPU_REL.get(name, OFF_CPU_REL_DEFAULT)
 
     def _close(a, b):
         return math.isclose(a, b, rel_tol=rel, abs_tol=1e-12)
