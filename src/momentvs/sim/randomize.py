@@ -4,8 +4,9 @@ r"""Domain randomization of the lighting, exposure, colour and noise of rendered
 A profile's lighting is a state of its renderer (:class:`~momentvs.sim.profiles.Shading`: the
 gradient's direction, the noise tiles, the sun of a ``space`` scene), drawn once from its seed,
 so a data set of one seed holds one lighting, and a model trained on it learns that lighting's
-bias of the moments (the coverage image's colour share shifts where the light changes across
-the target). :func:`random_lighting` draws a new lighting from :class:`LightingRanges`: a
+bias of the moments (the exposure, noise and blur it has; the gradient's shift of the coverage
+image's edge is gone since the pipeline reads the colours as affine models,
+docs/coverage_colour.md). :func:`random_lighting` draws a new lighting from :class:`LightingRanges`: a
 profile of the same family with its amounts drawn (gradient and its direction, vignetting,
 per-frame colour jitter, sensor noise, blur), an exposure (a gain on every colour of the
 scene) and a white balance (a gain per channel). :func:`lit_scene` applies the gains to the
