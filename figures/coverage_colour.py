@@ -85,30 +85,11 @@ def floor(setup: str, sets: list[dict]) -> dict[str, list[dict]]:
         for s, k in zip(sets, ok, strict=True):
             truth = s["pose"][k]
             f = s[c][k]
-            # the refiner reads moments; the features are given here: one step per iteration
-            p = _fit_features(fit, truth, f)
+            p = fit.refine_features(truth, f)
             res[c].append({"n": int(k.sum()),
                            "scaled": mae_tables(truth, p)["average_scaled_mae"],
                            "mean_error": _wrapped_error(p, truth).mean(0).tolist()})  # fmt: skip
     return res
-
-
-def _fit_features(ref, p0, f) -> np.ndarray:
-    """:meth:`Refiner.refine` on features ``f`` (N, 21) instead of moments (the same steps)."""
-    from momentvs.learn.dnn.refine import STEPS
-
-    n, W, P = len(p0), ref.weight, ref.prior
-    steps = np.asarray(STEPS)
-    p = p0.copy()
-    for _ in range(int(ref.iterations)):
-        probe = np.concatenate([p] + [p + steps[k] * np.eye(6)[k] for k in range(6)])
-        F = ref.exact_features(probe).reshape(7, n, -1) + ref.bias
-        r = (f - F[0]) @ W.T
-        J = np.einsum("gf,knf->ngk", W, (F[1:] - F[0]) / steps[:, None, None])
-        H = np.einsum("nfi,nfj->nij", J, J) + P
-        g = np.einsum("nfi,nf->ni", J, r) - (p - p0) @ P
-        p = p + np.linalg.solve(H, g[..., None])[..., 0]
-    return p
 
 
 def main(argv=None) -> int:

@@ -124,6 +124,16 @@ class Refiner:
         f = input_matrix(m, mu, FEATURES)
         if len(f) != len(p0):
             raise InputError(f"{len(p0)} poses but {len(f)} sets of moments to refine them")
+        return self.refine_features(p0, f)
+
+    def refine_features(self, p_dnn, f) -> np.ndarray:
+        """:meth:`refine` from the measured :data:`FEATURES` ``f`` (N, 21) instead of the
+        moments."""
+        p0 = np.asarray(p_dnn, dtype=float)
+        f = np.asarray(f, dtype=float)
+        if p0.ndim != 2 or p0.shape[1] != 6 or f.shape != (len(p0), len(FEATURES)):
+            raise InputError(f"need poses (N, 6) and features (N, {len(FEATURES)}), got "
+                             f"{p0.shape} and {f.shape}")  # fmt: skip
         n, W, P = len(p0), self.weight, self.prior
         steps = np.asarray(STEPS)
         p = p0.copy()
