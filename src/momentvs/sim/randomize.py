@@ -8,9 +8,9 @@ bias of the moments (the exposure, noise and blur it has; the gradient's shift o
 image's edge is gone since the pipeline reads the colours as affine models,
 docs/coverage_colour.md). :func:`random_lighting` draws a new lighting from
 :class:`LightingRanges`: a profile of the same family with its amounts drawn (gradient and its
-direction, vignetting, per-frame colour jitter, sensor noise, blur), an exposure (a gain on every colour of the
-scene) and a white balance (a gain per channel). :func:`lit_scene` applies the gains to the
-target's colours and to the table's. The image pipeline keeps the nominal target, as a real
+direction, vignetting, per-frame colour jitter, sensor noise, blur), an exposure (a gain on
+every colour of the scene) and a white balance (a gain per channel). :func:`lit_scene` applies
+the gains to the target's colours and to the table's. The image pipeline keeps the nominal target, as a real
 camera's would: frames the lighting pushes out of the marker's RGB range are invalid.
 
 Data sets draw one lighting per chunk (``dataset generate --lighting random``,
