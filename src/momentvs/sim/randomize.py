@@ -10,8 +10,9 @@ docs/coverage_colour.md). :func:`random_lighting` draws a new lighting from
 :class:`LightingRanges`: a profile of the same family with its amounts drawn (gradient and its
 direction, vignetting, per-frame colour jitter, sensor noise, blur), an exposure (a gain on
 every colour of the scene) and a white balance (a gain per channel). :func:`lit_scene` applies
-the gains to the target's colours and to the table's. The image pipeline keeps the nominal target, as a real
-camera's would: frames the lighting pushes out of the marker's RGB range are invalid.
+the gains to the target's colours and to the table's. The image pipeline keeps the nominal
+target, as a real camera's would: frames the lighting pushes out of the marker's RGB range are
+invalid.
 
 Data sets draw one lighting per chunk (``dataset generate --lighting random``,
 :mod:`momentvs.datasets.generate`); the ``space`` profile keeps its model and draws a new sun
