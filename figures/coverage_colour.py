@@ -27,11 +27,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 SEEDS = (1000011, 1000012, 1000013, 1000014)  # train pipeline's test lightings (seed 0)
 COLOURS = ("mean", "affine")
+READINGS = ("binary",) + COLOURS  # the thesis' mask, then the two coverage readings
 
 
-def readings(setup: str, seed: int, n: int) -> dict:
-    """True poses (n, 6) and, per colour reading, the features (n, 21) of frames of one
-    lighting (``seed``; NaN rows where a reading found no valid target)."""
+def readings(setup: str, seed: int, n: int, profile: str | None = None) -> dict:
+    """True poses (n, 6), the exact features (n, 21) and, per reading (:data:`READINGS`), the
+    features of frames of one lighting (``seed``; the set-up's profile unless ``profile``; NaN
+    rows where a reading found no valid target)."""
     from momentvs.datasets.exact_kernel import exact_fields
     from momentvs.datasets.sampler import PoseSampler
     from momentvs.learn.dnn.inputs import input_matrix
@@ -45,19 +47,37 @@ def readings(setup: str, seed: int, n: int) -> dict:
     box, rz = su.workspace("coverage colour frames")
     sampler = PoseSampler(su.target, su.camera, su.target_pose, box, rz)
     T, _ = sampler.sample(n, np.random.default_rng(seed))
-    renderer = Renderer(su.target, su.camera, su.profile, seed=[seed, 2**31])
+    profile = profile or su.profile
+    renderer = Renderer(su.target, su.camera, profile, seed=[seed, 2**31])
     pipes = {c: ImagePipeline(PipelineConfig.for_target(
-        su.target, tracking=False, moments="coverage", coverage_colour=c,
-        light_check=needs_light_check(su.profile)), su.camera) for c in COLOURS}  # fmt: skip
-    out = {c: np.full((n, len(FEATURES)), np.nan) for c in COLOURS}
+        su.target, tracking=False, moments="binary" if c == "binary" else "coverage",
+        coverage_colour="affine" if c == "binary" else c,
+        light_check=needs_light_check(profile)), su.camera) for c in READINGS}  # fmt: skip
+    out = {c: np.full((n, len(FEATURES)), np.nan) for c in READINGS}
     for i in range(n):
         frame = renderer.render(camera_pose=T[i], target_pose=su.target_pose)
         for c, pipe in pipes.items():
             res = pipe.process(frame, full_frame=True)
             if res.valid:
                 out[c][i] = input_matrix(res.moments.m[None], res.moments.mu[None], FEATURES)[0]
-    out["pose"] = exact_fields(sampler, T, 0.0)["pose"]
+    ex = exact_fields(sampler, T, 0.0)
+    out["pose"], out["exact"] = ex["pose"], input_matrix(ex["m"], ex["mu"], FEATURES)
+    out["fx_fy"] = (su.camera.fx, su.camera.fy)
     return out
+
+
+def moment_errors(s: dict) -> dict[str, tuple[float, float, float]]:
+    """Per reading: the centroid error (px) median and largest, and the median relative error of
+    m00, against the exact moments of the same frames."""
+    fx, fy = s["fx_fy"]
+    res = {}
+    for c in READINGS:
+        ok = np.all(np.isfinite(s[c]), axis=1)
+        f, e = s[c][ok], s["exact"][ok]
+        px = np.hypot((f[:, 1] - e[:, 1]) * fx, (f[:, 2] - e[:, 2]) * fy)
+        res[c] = (float(np.median(px)), float(px.max()),
+                  float(np.median(np.abs(f[:, 0] / e[:, 0] - 1))))  # fmt: skip
+    return res
 
 
 def floor(setup: str, sets: list[dict]) -> dict[str, list[dict]]:
@@ -115,6 +135,9 @@ def main(argv=None) -> int:
                 sets.append(readings(setup, seed, args.n))
                 print(f"{label}: lighting {seed} read", file=sys.stderr, flush=True)
             table[label] = floor(setup, sets)
+            if setup == "thesis-lab":
+                clean = readings(setup, SEEDS[0], args.n, profile="clean")
+                moments = {"clean": moment_errors(clean), "realistic": moment_errors(sets[0])}
     lines = [
         "# Coverage moments: mean colours against affine colour models",
         "",
@@ -144,7 +167,18 @@ def main(argv=None) -> int:
         ma = np.mean([r["scaled"] for r in res["mean"]])
         mb = np.mean([r["scaled"] for r in res["affine"]])
         lines.append(f"| {label} | **mean** | **{ma:.2e}** | | **{mb:.2e}** | |")
-    lines += ["", "![floor per lighting](coverage_colour.png)", ""]
+    lines += ["", "![floor per lighting](coverage_colour.png)", "",
+              f"## Moments of the pin's frames against the exact ones ({args.n} poses, lighting "
+              f"{SEEDS[0]})", "",
+              "| frames | reading | centroid error median / largest (px) | m00 error median |",
+              "|---|---|---|---|"]
+    names_r = {"binary": "binary mask (thesis)", "mean": "coverage, mean colours",
+               "affine": "coverage, affine colours"}  # fmt: skip
+    for prof, res in moments.items():
+        for c in READINGS:
+            med, big, a = res[c]
+            lines.append(f"| {prof} | {names_r[c]} | {med:.5f} / {big:.5f} | {a:.2e} |")
+    lines.append("")
     fig, ax = plt.subplots(figsize=(7, 3.4))
     x = np.arange(len(rows))
     ax.bar(x - 0.2, [r[2] for r in rows], 0.4, label="mean colours")
