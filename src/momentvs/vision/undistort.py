@@ -30,9 +30,10 @@ exact moments of the ideal polygon, :func:`momentvs.sim.truth.exact_moments`; ig
 lens misses by 18 % and 16 px): on clean coverage frames ``map`` is within 7e-4 % (m00) and
 4e-4 px (centroid), the accuracy of a pinhole camera's own coverage moments, ``contour``
 within 0.016 % and 0.024 px; on binary masks both give the pixel squares' moments (0.09 %,
-0.18 px). On realistic frames (noise, blur, shading) ``map`` keeps the pinhole camera's error
-(0.19 px), while the iso-contour is less biased by the shading than the colour shares
-(0.08 px). ``map`` is the default: it removes the lens to the pinhole pipeline's accuracy, and
+0.18 px). On realistic frames (noise, blur, shading) ``map`` is within 0.010 px and
+``contour`` 0.017 px (``make bench``; 0.19 and 0.08 px while the coverage image read the
+colours as their means, whose shift under the shading the iso-contour felt less). ``map`` is
+the default: it removes the lens to the pinhole pipeline's accuracy, and
 costs less (1.0 against 1.4 ms a frame).
 """
 
